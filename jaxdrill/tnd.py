@@ -1,0 +1,279 @@
+"""Steady soft-string torque and drag (Johancsik, Friesen & Dawson 1984, SPE 11380).
+
+The string is cut into elements and integrated from the bit upward with ``jax.lax.scan``. For an
+element of in-hole length dL with unit tangents t_b (bottom) and t_t (top), frame (north, east,
+down), g = (0, 0, 1), buoyed weight per length w and tension T, force balance across the element
+gives the wall reaction
+
+    F_n = | T (t_b - t_t) + w dL (g - (g·t̄) t̄) |,        t̄ = (t_b + t_t) / |t_b + t_t|,
+
+which is the vector form of Johancsik's sqrt((T Δφ sin ī)² + (T Δi + w ΔL sin ī)²) (their eq. 1):
+the tension term is the pull of the two ends around the bend, the weight term the part of gravity
+across the axis. Written as a vector the sign of the Δi term (build vs drop) comes out of the
+geometry and needs no case split. Along the axis
+
+    T_t = T_b + w ΔTVD + s_a μ F_n,        M_t = M_b + s_t μ F_n r,
+
+with ΔTVD = dL RF(β) (t_b,z + t_t,z) / 2 the exact vertical extent of the minimum-curvature arc,
+r the contact radius, and (s_a, s_t) the axial and tangential shares of the sliding direction:
+s_a = v / |(v, ω r)| with v the hoisting speed (up positive), s_t = ω r / |(v, ω r)|. Pick-up is
+(s_a, s_t) = (1, 0), slack-off (-1, 0), rotating off bottom (0, 1). This is the same Coulomb law
+the dynamic model applies per element, so its steady states reduce to these loads.
+
+F_n is evaluated at the mean element tension with one predictor step (Heun), which makes the
+recursion second-order in the element length (the explicit Johancsik form, F_n at the bottom
+tension, is first order and available with ``scheme="explicit"``). Tension is the effective
+tension (buoyancy factor B_f = 1 - ρ_mud / ρ_steel applied to the air weight), which equals the
+true tension at surface, so the surface value is the hookload below the block.
+
+Everything is float64 JAX, differentiable in every coefficient (friction factors, mud density,
+block weight, sheave factor, weights), and written for one bit depth: ``jax.vmap`` over depths
+and over parameters (see :func:`broomstick` and :func:`sweep`).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdrill.string import DrillString
+from jaxdrill.trajectory import Survey
+
+__all__ = ["TnDParams", "TnDString", "Wellbore", "TnDLoads", "loads", "profile", "broomstick",
+           "sweep", "buoyancy_factor", "G", "RHO_STEEL", "MODES"]
+
+G = 9.80665  # [m/s²]
+RHO_STEEL = 7840.0  # [kg/m³] (seed 000)
+# (hoisting speed [m/s], rotary speed [rad/s]) of the three standard modes; only the direction
+# matters for the shares, so unit values are used.
+MODES = {"pickup": (1.0, 0.0), "slackoff": (-1.0, 0.0), "rotating": (0.0, 1.0)}
+
+
+def _arr(x):
+    return jnp.asarray(x, dtype=float)
+
+
+class TnDParams(eqx.Module):
+    """Coefficients of the soft-string model; every one is an array leaf (fit / vmap / grad).
+
+    Attributes:
+        mu_cased: friction factor inside casing [-].
+        mu_open: friction factor in open hole [-].
+        mud_density: mud density for buoyancy [kg/m³].
+        block_weight: travelling block + top drive weight added to the hookload [N].
+        sheave: lumped sheave-friction factor c_s: measured hookload = block + T_s (1 + c_s sgn v)
+            (deadline sensors read high when hoisting, low when lowering; Luke & Juvkam-Wold 1993,
+            SPE 22271) [-].
+        weight_factor: multiplier on the string's air weight (tally weights are often unknown) [-].
+    """
+
+    mu_cased: jax.Array = eqx.field(converter=_arr, default=0.25)
+    mu_open: jax.Array = eqx.field(converter=_arr, default=0.30)
+    mud_density: jax.Array = eqx.field(converter=_arr, default=1000.0)
+    block_weight: jax.Array = eqx.field(converter=_arr, default=0.0)
+    sheave: jax.Array = eqx.field(converter=_arr, default=0.0)
+    weight_factor: jax.Array = eqx.field(converter=_arr, default=1.0)
+
+
+class TnDString(eqx.Module):
+    """String elements ordered from the bit upward (SI).
+
+    ``u_top[j]`` is the distance from the bit to the top of element j [m], ``length`` [m],
+    ``mass_per_length`` air mass per length [kg/m], ``radius`` contact radius [m],
+    ``bit_mass`` [kg] (lumped at the bit).
+    """
+
+    length: jax.Array
+    u_top: jax.Array
+    mass_per_length: jax.Array
+    radius: jax.Array
+    bit_mass: jax.Array = eqx.field(converter=_arr, default=0.0)
+
+    @classmethod
+    def from_drill_string(cls, ds: DrillString, element_length: float = 30.0) -> TnDString:
+        """Elements of ``ds`` (see :meth:`DrillString.elements`), reversed to run from the bit."""
+        et = ds.elements(element_length)
+        length = et.length[::-1].copy()
+        m = et.mass[::-1].copy()
+        m[0] -= ds.bit.mass  # keep the bit mass separate so that mass / length is the pipe's
+        return cls(length=jnp.asarray(length), u_top=jnp.asarray(np.cumsum(length)),
+                   mass_per_length=jnp.asarray(m / length),
+                   radius=jnp.asarray(et.contact_diameter[::-1] / 2.0),
+                   bit_mass=ds.bit.mass)
+
+    @classmethod
+    def uniform(cls, total_length: float, mass_per_length: float, radius: float,
+                element_length: float = 10.0) -> TnDString:
+        n = max(1, int(round(total_length / element_length)))
+        L = np.full(n, total_length / n)
+        return cls(length=jnp.asarray(L), u_top=jnp.asarray(np.cumsum(L)),
+                   mass_per_length=jnp.full(n, float(mass_per_length)),
+                   radius=jnp.full(n, float(radius)))
+
+    @property
+    def total_length(self):
+        return self.u_top[-1]
+
+
+class Wellbore(eqx.Module):
+    """Survey stations (md [m], unit tangents) and the casing shoe md [m] (cased above it)."""
+
+    md: jax.Array
+    tangents: jax.Array
+    dogleg: jax.Array
+    shoe_md: jax.Array = eqx.field(converter=_arr)
+
+    @classmethod
+    def from_survey(cls, survey: Survey, shoe_md: float) -> Wellbore:
+        md, t = np.asarray(survey.md), np.asarray(survey.tangents)
+        if md.size == 1:  # one station: a straight hole along it
+            md = np.array([md[0], md[0] + 1e5])
+            t = np.stack([t[0], t[0]])
+        dog = np.arccos(np.clip(np.sum(t[1:] * t[:-1], axis=-1), -1.0, 1.0))
+        if not np.isfinite(shoe_md) or shoe_md < 0:
+            raise ValueError(f"shoe_md must be a depth >= 0 [m] (got {shoe_md!r}); use 0 for an "
+                             "open hole to surface or the casing shoe md from wbGeometry")
+        return cls(md=jnp.asarray(md), tangents=jnp.asarray(t), dogleg=jnp.asarray(dog),
+                   shoe_md=shoe_md)
+
+    def tangent_at(self, md):
+        """Minimum-curvature (slerp) tangent at ``md`` [m]; held beyond the last station."""
+        n = self.md.shape[0]
+        k = jnp.clip(jnp.searchsorted(self.md, md, side="right") - 1, 0, n - 2)
+        f = jnp.clip((md - self.md[k]) / (self.md[k + 1] - self.md[k]), 0.0, 1.0)[..., None]
+        beta = self.dogleg[k][..., None]
+        small = beta < 1e-7
+        sb = jnp.where(small, 1.0, jnp.sin(jnp.where(small, 1.0, beta)))
+        w1 = jnp.where(small, 1.0 - f, jnp.sin((1.0 - f) * beta) / sb)
+        w2 = jnp.where(small, f, jnp.sin(f * beta) / sb)
+        out = w1 * self.tangents[k] + w2 * self.tangents[k + 1]
+        return out / jnp.linalg.norm(out, axis=-1, keepdims=True)
+
+
+class TnDLoads(eqx.Module):
+    """Surface and along-string loads for one bit depth."""
+
+    hookload: jax.Array  # measured-equivalent hookload incl. block and sheave factor [N]
+    tension: jax.Array  # true (= effective) tension at surface [N]
+    torque: jax.Array  # surface torque [N m]
+
+
+def buoyancy_factor(mud_density, steel_density=RHO_STEEL):
+    """B_f = 1 - ρ_mud / ρ_steel (EQUATIONS.md)."""
+    return 1.0 - mud_density / steel_density
+
+
+def _safe_norm(v, eps=1e-30):
+    # double-where: finite gradient at v = 0 (optax numerics.safe_norm)
+    s = jnp.sum(v * v, axis=-1)
+    ok = s > eps
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, s, 1.0)), 0.0)
+
+
+def _ratio_factor(beta):
+    small = beta < 1e-6
+    b = jnp.where(small, 1.0, beta)
+    return jnp.where(small, 1.0 + beta**2 / 12.0, jnp.tan(b / 2.0) / (b / 2.0))
+
+
+def _elements(params: TnDParams, string: TnDString, well: Wellbore, bit_depth):
+    """Per-element in-hole geometry and weights at ``bit_depth``; elements above surface get
+    zero length (fixed array shapes, so depths can be vmapped)."""
+    md_bot = jnp.clip(bit_depth - (string.u_top - string.length), 0.0, None)
+    md_top = jnp.clip(bit_depth - string.u_top, 0.0, None)
+    dL = md_bot - md_top
+    t_b = well.tangent_at(md_bot)
+    t_t = well.tangent_at(md_top)
+    tsum = t_b + t_t
+    tbar = tsum / jnp.linalg.norm(tsum, axis=-1, keepdims=True)
+    beta = 2.0 * jnp.arctan2(jnp.linalg.norm(t_b - t_t, axis=-1), jnp.linalg.norm(tsum, axis=-1))
+    dtvd = 0.5 * dL * _ratio_factor(beta) * tsum[..., 2]
+    bf = buoyancy_factor(params.mud_density)
+    w = params.weight_factor * string.mass_per_length * G * bf  # buoyed weight / length [N/m]
+    g = jnp.array([0.0, 0.0, 1.0])
+    w_perp = (w * dL)[..., None] * (g - tbar[..., 2:3] * tbar)  # weight across the axis [N]
+    mid = 0.5 * (md_bot + md_top)
+    mu = jnp.where(mid < well.shoe_md, params.mu_cased, params.mu_open)
+    return dict(dL=dL, db=t_b - t_t, w_axial=w * dtvd, w_perp=w_perp, mu=mu,
+                r=string.radius, md_top=md_top)
+
+
+def _shares(hoist_speed, omega, r):
+    v = jnp.stack(jnp.broadcast_arrays(_arr(hoist_speed), omega * r), axis=-1)
+    n = _safe_norm(v)
+    ok = n > 0
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, n, 1.0), 0.0)
+    return v[..., 0] * inv, v[..., 1] * inv
+
+
+def profile(params: TnDParams, string: TnDString, well: Wellbore, bit_depth,
+            hoist_speed=0.0, omega=0.0, wob=0.0, tob=0.0, scheme: str = "heun"):
+    """Tension [N], torque [N m] and normal force [N] at the top of each element (bit upward),
+    for the string with its bit at ``bit_depth`` [m], moving up at ``hoist_speed`` [m/s] (negative
+    down) while turning at ``omega`` [rad/s]; ``wob`` [N] and ``tob`` [N m] act at the bit
+    (WOB puts the bottom in compression). Only directions of (hoist_speed, omega r) matter."""
+    if scheme not in ("heun", "explicit"):
+        raise ValueError(f"scheme must be 'heun' or 'explicit' (got {scheme!r})")
+    e = _elements(params, string, well, bit_depth)
+    s_a, s_t = _shares(hoist_speed, omega, e["r"])
+    bit_w = params.weight_factor * string.bit_mass * G * buoyancy_factor(params.mud_density)
+    bit_depth = _arr(bit_depth)
+    bit_on = (bit_depth > 0).astype(float)
+    T0 = bit_on * (bit_w * well.tangent_at(bit_depth)[2] - wob)
+    M0 = _arr(tob)
+
+    def fn(T, x):
+        return _safe_norm(T * x["db"] + x["w_perp"])
+
+    def step(carry, x):
+        T, M = carry
+        Fn = fn(T, x)
+        if scheme == "heun":
+            T_pred = T + x["w_axial"] + x["sa"] * x["mu"] * Fn
+            Fn = fn(0.5 * (T + T_pred), x)
+        T_new = T + x["w_axial"] + x["sa"] * x["mu"] * Fn
+        M_new = M + x["st"] * x["mu"] * Fn * x["r"]
+        return (T_new, M_new), (T_new, M_new, Fn)
+
+    xs = dict(db=e["db"], w_perp=e["w_perp"], w_axial=e["w_axial"], mu=e["mu"], r=e["r"],
+              sa=s_a, st=s_t)
+    (T_s, M_s), (T, M, Fn) = jax.lax.scan(step, (T0, M0), xs)
+    return T, M, Fn, e["md_top"]
+
+
+def loads(params: TnDParams, string: TnDString, well: Wellbore, bit_depth, hoist_speed=0.0,
+          omega=0.0, wob=0.0, tob=0.0, scheme: str = "heun") -> TnDLoads:
+    """Surface loads at one bit depth (see :func:`profile` for the arguments)."""
+    T, M, _, _ = profile(params, string, well, bit_depth, hoist_speed, omega, wob, tob, scheme)
+    T_s, M_s = T[-1], M[-1]
+    hl = params.block_weight + T_s * (1.0 + params.sheave * jnp.sign(_arr(hoist_speed)))
+    return TnDLoads(hookload=hl, tension=T_s, torque=M_s)
+
+
+def broomstick(params: TnDParams, string: TnDString, well: Wellbore, depths,
+               wob=0.0, tob=0.0, scheme: str = "heun") -> dict:
+    """Hookload [N] picking up, slacking off and rotating off bottom, and off-bottom rotating
+    torque [N m], at each of ``depths`` [m] (vmapped). With ``wob``/``tob`` the rotating case
+    is on bottom ("rotating_hookload" then excludes nothing: it is the hookload while drilling)."""
+    depths = _arr(depths)
+
+    def at(d, v, w, tq):
+        return jax.vmap(lambda dd: loads(params, string, well, dd, v, w, wob=wob * (w > 0),
+                                         tob=tq, scheme=scheme))(d)
+
+    pu = at(depths, 1.0, 0.0, 0.0)
+    so = at(depths, -1.0, 0.0, 0.0)
+    rot = at(depths, 0.0, 1.0, tob)
+    return {"pickup": pu.hookload, "slackoff": so.hookload, "rotating": rot.hookload,
+            "torque": rot.torque}
+
+
+def sweep(params: TnDParams, string: TnDString, well: Wellbore, depths, mu_cased, mu_open,
+          scheme: str = "heun") -> dict:
+    """Broomstick for each pair (mu_cased[k], mu_open[k]): arrays of shape (n_mu, n_depths)."""
+    def one(mc, mo):
+        return broomstick(eqx.tree_at(lambda p: (p.mu_cased, p.mu_open), params, (mc, mo)),
+                          string, well, depths, scheme=scheme)
+    return jax.vmap(one)(_arr(mu_cased), _arr(mu_open))
