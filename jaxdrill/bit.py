@@ -1,0 +1,140 @@
+"""Bit-rock interaction: depth-of-cut law and the seed 000 coefficient correlations.
+
+Cutting law (Detournay & Defourny 1992; seed 000): WOB = k_WOB d + c_bit ż_bit (while in contact),
+TOB = k_TQ d, signed by the bit's rotation, where d is the depth of cut per revolution. No
+reaction off bottom or when the bit is pulled up (d -> 0).
+
+Depth of cut as ODE state. The rock surface under the blade, s [m MD], is carried as state and
+relaxes towards the bit in the angle domain, ds/dθ = n_b d / (2π) with d = z_bit − s (for a
+single blade, the surface left one revolution earlier, approximated by its first-order
+transport model; cf. Aarsnes & Detournay 2019 who carry the surface as a transport state). In
+steady drilling at ROP and rotary speed Ω this gives d = 2π ROP / (n_b Ω) = ROP / RPS per blade
+pass, i.e. the seed's DOC = ROP / RPM, exactly. Tagging bottom, drilling ahead and picking up off
+bottom all follow from the state: hole depth is max(s, z_bit).
+
+Coefficients from confined compressive strength (seed 000, "Bit-rock interaction"):
+- μ_rock = −0.0201 CCS[ksi] + 1.5333 (linear lab correlation, 0..60 ksi).
+- log-linear alternative for hard rock (our construction, positive for all CCS): the exponential
+  through the seed table's 2 ksi and 60 ksi points, μ_rock = 1.5730 exp(−0.026171 CCS[ksi]).
+- k_WOB = f_c · (0.5 CCS[ksi]) · (1500 lbf) / DOC_ss · (D_bit / 12.25 in), f_c = 0.8 the cutting
+  fraction, DOC_ss = 27 m/h / 120 rpm = 0.147 in/rev.
+- k_TQ = (k_WOB / f_c) · D_bit · μ_rock / 3 (seed 000 writes the division by the cutting fraction;
+  ../shared/EQUATIONS.md omits it; we follow the seed document).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from .friction import smooth_relu, smooth_sign, smooth_step
+from .units import to_si
+
+__all__ = ["mu_rock_linear", "mu_rock_loglinear", "k_wob_from_ccs", "k_tq_from_ccs",
+           "bit_reaction", "Formation", "DOC_SS", "CUTTING_FRACTION"]
+
+CUTTING_FRACTION = 0.8
+WOB_SS = to_si(1500.0, "lbf")  # [N]
+ROP_SS = to_si(27.0, "m_per_h")  # [m/s]
+RPM_SS = 120.0  # [rev/min]
+DOC_SS = ROP_SS / (RPM_SS / 60.0)  # [m/rev] = 0.147 in/rev
+_LOGLIN_B = math.log(0.3273 / 1.4931) / (60.0 - 2.0)  # [1/ksi]
+_LOGLIN_A = 1.4931 / math.exp(_LOGLIN_B * 2.0)
+
+
+def _ksi(ccs_pa):
+    return ccs_pa / to_si(1.0, "ksi")
+
+
+def mu_rock_linear(ccs):
+    """Seed 000 linear correlation; ``ccs`` [Pa]. Valid 0..60 ksi (negative beyond 76 ksi)."""
+    k = _ksi(ccs)
+    if np.any(np.asarray(k) > 76.0):
+        raise ValueError("mu_rock_linear: CCS above 76 ksi gives a negative rock friction; use "
+                         "mu_rock='loglinear'")
+    return -0.0201 * k + 1.5333
+
+
+def mu_rock_loglinear(ccs):
+    """Exponential through the seed table's 2 and 60 ksi points; ``ccs`` [Pa]; positive for all."""
+    return _LOGLIN_A * np.exp(_LOGLIN_B * _ksi(ccs))
+
+
+def k_wob_from_ccs(ccs, bit_diameter):
+    """Cutting stiffness k_WOB [N/m] from CCS [Pa] and bit diameter [m] (seed 000)."""
+    return (CUTTING_FRACTION * 0.5 * _ksi(ccs) * WOB_SS / DOC_SS
+            * (bit_diameter / to_si(12.25, "in")))
+
+
+def k_tq_from_ccs(ccs, bit_diameter, mu_rock="linear"):
+    """Torque coefficient k_TQ [N m / m] from CCS [Pa] and bit diameter [m] (seed 000)."""
+    mu = {"linear": mu_rock_linear, "loglinear": mu_rock_loglinear}
+    if mu_rock not in mu:
+        raise ValueError(f"mu_rock must be 'linear' or 'loglinear' (got {mu_rock!r})")
+    return (k_wob_from_ccs(ccs, bit_diameter) / CUTTING_FRACTION * bit_diameter
+            * mu[mu_rock](ccs) / 3.0)
+
+
+def bit_reaction(penetration, v_bit, w_bit, k_wob, k_tq, c_bit, doc_width, omega_width,
+                 force_width=1.0):
+    """Bit reaction at penetration z_bit − s [m], axial velocity [m/s], rotary speed [rad/s].
+
+    Returns (WOB [N], TOB [N m], d [m]). ``doc_width`` [m], ``omega_width`` [rad/s] and
+    ``force_width`` [N] are the regularisation widths of the contact, the sign of rotation and
+    the no-tension condition.
+    """
+    d = smooth_relu(penetration, doc_width)
+    contact = smooth_step(penetration, doc_width)
+    wob = smooth_relu(k_wob * d + c_bit * v_bit * contact, force_width)
+    tob = k_tq * d * smooth_sign(w_bit, omega_width)
+    return wob, tob, d
+
+
+class Formation:
+    """Rock strength along measured depth: formation tops and their CCS, optional noise.
+
+    ``tops`` [m MD] are the tops of the layers (first usually 0), ``ccs`` [Pa] their strengths.
+    ``transition`` [m] rounds each boundary (0: sharp, as 1 mm ramps). ``noise`` is a relative
+    standard deviation applied on a ``noise_step`` [m] depth grid, drawn from ``seed``
+    (reproducible). ``profile`` returns knots (md, ccs) for piecewise-linear interpolation.
+    """
+
+    def __init__(self, tops, ccs, transition=0.0, noise=0.0, noise_step=0.05, seed=0):
+        tops = np.atleast_1d(np.asarray(tops, float))
+        ccs = np.atleast_1d(np.asarray(ccs, float))
+        if tops.shape != ccs.shape:
+            raise ValueError("formation: tops and ccs must have the same length")
+        if np.any(np.diff(tops) <= 0):
+            raise ValueError("formation: tops must be strictly increasing in MD")
+        if np.any(ccs <= 0):
+            raise ValueError("formation: ccs must be > 0 [Pa]")
+        if transition < 0 or noise < 0:
+            raise ValueError("formation: transition and noise must be >= 0")
+        self.tops, self.ccs = tops, ccs
+        self.transition, self.noise, self.noise_step, self.seed = transition, noise, noise_step, seed
+
+    def profile(self, md_min, md_max):
+        """Knots (md [m], ccs [Pa]) covering [md_min, md_max]."""
+        w = max(self.transition, 1e-3)
+        md = [min(md_min, self.tops[0]) - 1.0]
+        val = [self.ccs[0]]
+        for k in range(1, len(self.tops)):
+            md += [self.tops[k] - w / 2, self.tops[k] + w / 2]
+            val += [self.ccs[k - 1], self.ccs[k]]
+        md.append(max(md_max, self.tops[-1]) + 1.0)
+        val.append(self.ccs[-1])
+        md, val = np.asarray(md), np.asarray(val)
+        if self.noise > 0:
+            grid = np.arange(md_min, md_max + self.noise_step, self.noise_step)
+            base = np.interp(grid, md, val)
+            rng = np.random.default_rng(self.seed)
+            noisy = base * np.clip(1.0 + self.noise * rng.standard_normal(grid.size), 0.05, None)
+            return grid, noisy
+        return md, val
+
+
+def interp_profile(md, knots_md, knots_val):
+    """Piecewise-linear profile lookup, held constant beyond the ends (JAX)."""
+    return jnp.interp(md, knots_md, knots_val)

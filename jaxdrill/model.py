@@ -1,0 +1,445 @@
+"""The coupled axial-torsional lumped model (seed 000), vectorised over elements.
+
+Topology. Element i (top to bottom) is a rigid mass at its centre; springs join the centres of
+neighbouring elements (series stiffness of the two half elements), and spring 1 joins the top
+drive to the centre of element 1 (half an element). The bit face lies half an element below the
+last centre. Lumping at element centres keeps every element's weight in the string (the hanging
+hookload is exact) and converges as N grows (see tests/test_model.py).
+
+State (:class:`State`): axial displacement u and twist φ of each element *relative to the top
+drive* (u = z − z_block, φ = θ − θ_td; twist stays small although rotation reaches thousands of
+radians), absolute axial velocity v and rotary speed ω, and the rock surface s under the bit
+(see ``jaxdrill.bit``). Positions along the hole move with the string: each element's
+inclination, curvature and cased/open-hole flag are looked up at its current measured depth.
+
+Forces on element i (down and clockwise positive):
+  m v̇ = −T_i + T_{i+1} + W cos I − F_fric,ax − c_bh,ax v  (− WOB on the last element)
+  J ω̇ =  Q_i − Q_{i+1} − r F_fric,tan − c_bh,t r² ω      (− TOB on the last element)
+with spring tension T_i = k_a,i (u_i − u_{i−1}) + c_a,i (v_i − v_{i−1}) and spring torque
+Q_i = k_t,i (φ_{i−1} − φ_i) + c_t,i (ω_{i−1} − ω_i) (element 0 is the top drive). W is the
+buoyed weight (effective-tension approach: the surface hookload is the true tension at the top).
+The contact normal force is the soft-string one (Johancsik et al. 1984) written as a vector:
+F_n = | T̄ (t_bottom − t_top) + W (ĝ − (ĝ·t) t) |, with T̄ the element's mean elastic tension and
+t the unit tangents; it reduces to the seed's B_f m g sin I in a straight hole.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import bit as bitlaw
+from .friction import contact_friction, smooth_relu
+from .string import KINDS, DrillString
+from .trajectory import Survey, tangent_at
+
+__all__ = ["State", "Model", "Well", "build_model", "initial_state", "vector_field",
+           "surface_channels", "DAMPING_SHARES"]
+
+G = 9.81  # [m/s²] (seed 000)
+RHO_STEEL = 7840.0  # [kg/m³]
+
+# Share of the total borehole damping by element kind (seed 000).
+DAMPING_SHARES = {"collar": 0.5, "hwdp": 0.3, "drill_pipe": 0.2, "stabiliser": 0.5,
+                  "motor": 0.5, "other": 0.2}
+
+
+class State(NamedTuple):
+    u: jnp.ndarray  # axial displacement relative to the block [m], (N,)
+    phi: jnp.ndarray  # twist relative to the top drive [rad], (N,)
+    v: jnp.ndarray  # axial velocity [m/s], (N,)
+    w: jnp.ndarray  # rotary speed [rad/s], (N,)
+    s: jnp.ndarray  # rock surface under the bit [m MD], ()
+
+
+def _f(x):
+    return jnp.asarray(x, dtype=float)
+
+
+class Model(eqx.Module):
+    """All parameters of one string in one well, as JAX arrays (fit, sweep, vmap any of them).
+
+    Per-element arrays have shape (N,); friction coefficients are scalars for cased and open
+    hole, with per-element overrides where ``*_override_mask`` is 1.
+    """
+
+    # per element
+    mass: jnp.ndarray = eqx.field(converter=_f)  # [kg]
+    inertia: jnp.ndarray = eqx.field(converter=_f)  # [kg m²]
+    k_axial: jnp.ndarray = eqx.field(converter=_f)  # spring above element i [N/m]
+    k_torsion: jnp.ndarray = eqx.field(converter=_f)  # [N m/rad]
+    c_axial: jnp.ndarray = eqx.field(converter=_f)  # structural damping of spring i [N s/m]
+    c_torsion: jnp.ndarray = eqx.field(converter=_f)  # [N m s/rad]
+    weight: jnp.ndarray = eqx.field(converter=_f)  # buoyed weight [N]
+    contact_radius: jnp.ndarray = eqx.field(converter=_f)  # [m]
+    length: jnp.ndarray = eqx.field(converter=_f)  # [m]
+    s_centre: jnp.ndarray = eqx.field(converter=_f)  # centre distance below string top [m]
+    c_bh_tangential: jnp.ndarray = eqx.field(converter=_f)  # borehole damping [N s/m]
+    c_bh_axial: jnp.ndarray = eqx.field(converter=_f)  # [N s/m]
+    override_mask: jnp.ndarray = eqx.field(converter=_f)  # 1 where mu_*_override apply
+    mu_s_override: jnp.ndarray = eqx.field(converter=_f)
+    mu_k_override: jnp.ndarray = eqx.field(converter=_f)
+    # friction
+    mu_s_cased: jnp.ndarray = eqx.field(converter=_f)
+    mu_k_cased: jnp.ndarray = eqx.field(converter=_f)
+    mu_s_open: jnp.ndarray = eqx.field(converter=_f)
+    mu_k_open: jnp.ndarray = eqx.field(converter=_f)
+    v_stribeck: jnp.ndarray = eqx.field(converter=_f)  # [m/s]
+    v_reg: jnp.ndarray = eqx.field(converter=_f)  # regularisation width [m/s]
+    casing_shoe_md: jnp.ndarray = eqx.field(converter=_f)  # [m]
+    # bit-rock
+    formation_md: jnp.ndarray = eqx.field(converter=_f)  # knots [m MD]
+    k_wob: jnp.ndarray = eqx.field(converter=_f)  # at the knots [N/m]
+    k_tq: jnp.ndarray = eqx.field(converter=_f)  # at the knots [N m/m]
+    c_bit: jnp.ndarray = eqx.field(converter=_f)  # bit axial damping [N s/m]
+    doc_width: jnp.ndarray = eqx.field(converter=_f)  # [m]
+    omega_width: jnp.ndarray = eqx.field(converter=_f)  # [rad/s]
+    # geometry table along MD (uniform grid)
+    geo_md0: jnp.ndarray = eqx.field(converter=_f)
+    geo_step: jnp.ndarray = eqx.field(converter=_f)
+    geo_tangent: jnp.ndarray = eqx.field(converter=_f)  # (G, 3)
+    # placement
+    md_top0: jnp.ndarray = eqx.field(converter=_f)  # MD of the string top at u = 0, t = 0 [m]
+    string_length: jnp.ndarray = eqx.field(converter=_f)  # [m]
+    block_weight: jnp.ndarray = eqx.field(converter=_f)  # added to the hookload output [N]
+    n_blades: int = eqx.field(static=True, default=1)
+
+    @property
+    def n(self) -> int:
+        return int(self.mass.shape[-1])
+
+    # -- geometry -------------------------------------------------------------------------
+    def tangent(self, md):
+        """Unit tangent at measured depth(s) ``md`` by linear interpolation of the table."""
+        x = (md - self.geo_md0) / self.geo_step
+        g = self.geo_tangent.shape[0]
+        k = jnp.clip(jnp.floor(x), 0, g - 2).astype(jnp.int32)
+        f = jnp.clip(x - k, 0.0, 1.0)[..., None]
+        t = (1.0 - f) * self.geo_tangent[k] + f * self.geo_tangent[k + 1]
+        return t / jnp.linalg.norm(t, axis=-1, keepdims=True)
+
+    def element_md(self, block, u):
+        """Centre MD of each element [m] given block travel and relative displacement."""
+        return self.md_top0 + block + self.s_centre + u
+
+    def bit_depth(self, block, u):
+        return self.md_top0 + block + self.string_length + u[..., -1]
+
+    def mu(self, md):
+        """(μ_s, μ_k) of each element at centre depths ``md``."""
+        cased = (md < self.casing_shoe_md).astype(float)
+        mu_s = cased * self.mu_s_cased + (1.0 - cased) * self.mu_s_open
+        mu_k = cased * self.mu_k_cased + (1.0 - cased) * self.mu_k_open
+        m = self.override_mask
+        return m * self.mu_s_override + (1 - m) * mu_s, m * self.mu_k_override + (1 - m) * mu_k
+
+    def rock(self, hole_depth):
+        """(k_WOB, k_TQ) at the hole depth."""
+        return (jnp.interp(hole_depth, self.formation_md, self.k_wob),
+                jnp.interp(hole_depth, self.formation_md, self.k_tq))
+
+
+class Geometry(NamedTuple):
+    cos_inc: jnp.ndarray  # (N,)
+    dtangent: jnp.ndarray  # t_bottom − t_top, (N, 3)
+    glat: jnp.ndarray  # ĝ − (ĝ·t) t at the centre, (N, 3)
+    mu_s: jnp.ndarray
+    mu_k: jnp.ndarray
+
+
+def geometry(model: Model, block, u) -> Geometry:
+    md = model.element_md(block, u)
+    half = 0.5 * model.length
+    t_top = model.tangent(md - half)
+    t_bot = model.tangent(md + half)
+    t_mid = model.tangent(md)
+    cos_inc = t_mid[:, 2]
+    glat = jnp.array([0.0, 0.0, 1.0]) - cos_inc[:, None] * t_mid
+    mu_s, mu_k = model.mu(md)
+    return Geometry(cos_inc, t_bot - t_top, glat, mu_s, mu_k)
+
+
+# -- force pieces -----------------------------------------------------------------------------
+def spring_elastic(model: Model, u, phi):
+    """Elastic spring tension (N,) [N] and torque (N,) [N m]; spring i is above element i."""
+    du = jnp.diff(u, prepend=0.0)
+    dphi = jnp.diff(phi, prepend=0.0)
+    return model.k_axial * du, -model.k_torsion * dphi
+
+
+def spring_damping(model: Model, v, w, v_td, w_td):
+    dv = v - jnp.concatenate([jnp.reshape(v_td, (1,)), v[:-1]])
+    dw = w - jnp.concatenate([jnp.reshape(w_td, (1,)), w[:-1]])
+    return model.c_axial * dv, -model.c_torsion * dw
+
+
+def node_from_springs(tension, torque):
+    """Net force/torque on each element from the springs above and below it."""
+    below_t = jnp.concatenate([tension[1:], jnp.zeros(1)])
+    below_q = jnp.concatenate([torque[1:], jnp.zeros(1)])
+    return -tension + below_t, torque - below_q
+
+
+def normal_force(model: Model, geo: Geometry, tension_el, wob_el):
+    """Soft-string contact force per element [N] from elastic spring tensions (N,)."""
+    below = jnp.concatenate([tension_el[1:], -jnp.reshape(wob_el, (1,))])
+    tbar = 0.5 * (tension_el + below)
+    f = tbar[:, None] * geo.dtangent + model.weight[:, None] * geo.glat
+    return jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
+
+
+def contact_forces(model: Model, geo: Geometry, fn, v, w):
+    """Friction and borehole drag on each element: (axial force [N], torque [N m])."""
+    r = model.contact_radius
+    fa, ft = contact_friction(v, w * r, fn, geo.mu_s, geo.mu_k, model.v_stribeck, model.v_reg)
+    fa = fa - model.c_bh_axial * v
+    torque = (ft - model.c_bh_tangential * w * r) * r
+    return fa, torque
+
+
+def bit_forces(model: Model, s, bit_depth, v_bit, w_bit):
+    """(WOB [N], TOB [N m], depth of cut [m], k_WOB) at the bit."""
+    k_wob, k_tq = model.rock(jnp.maximum(s, bit_depth))
+    wob, tob, d = bitlaw.bit_reaction(bit_depth - s, v_bit, w_bit, k_wob, k_tq, model.c_bit,
+                                      model.doc_width, model.omega_width)
+    return wob, tob, d, k_wob
+
+
+def cut_rate(model: Model, d, w_bit):
+    """ds/dt: the rock surface follows the bit, n_b d per revolution forwards (m/s)."""
+    return model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi) * d
+
+
+def vector_field(t, y: State, args):
+    """dy/dt of the continuous model; ``args = (model, drive)``. For diffrax/scipy references."""
+    model, drive = args
+    block = drive.block_displacement(t)
+    v_td, w_td = drive.block_velocity(t), drive.rotary_speed(t)
+    geo = geometry(model, block, y.u)
+    t_el, q_el = spring_elastic(model, y.u, y.phi)
+    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td)
+    fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
+    xb = model.bit_depth(block, y.u)
+    wob, tob, d, k_wob = bit_forces(model, y.s, xb, y.v[-1], y.w[-1])
+    fn = normal_force(model, geo, t_el, k_wob * d)
+    ca, cq = contact_forces(model, geo, fn, y.v, y.w)
+    fa = fa + model.weight * geo.cos_inc + ca
+    fq = fq + cq
+    fa = fa.at[-1].add(-wob)
+    fq = fq.at[-1].add(-tob)
+    return State(u=y.v - v_td, phi=y.w - w_td, v=fa / model.mass, w=fq / model.inertia,
+                 s=cut_rate(model, d, y.w[-1]))
+
+
+def surface_channels(t, y: State, args):
+    """Output channels at time t (SI): the ``fn`` of ``diffrax.SaveAt``."""
+    model, drive = args
+    block = drive.block_displacement(t)
+    v_td, w_td = drive.block_velocity(t), drive.rotary_speed(t)
+    t_el, q_el = spring_elastic(model, y.u, y.phi)
+    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td)
+    xb = model.bit_depth(block, y.u)
+    wob, tob, d, _ = bit_forces(model, y.s, xb, y.v[-1], y.w[-1])
+    tension = t_el + t_d
+    torque = q_el + q_d
+    # loads at element centres: mean of the springs above and below (the bit below the last)
+    below_t = jnp.concatenate([tension[1:], -jnp.reshape(wob, (1,))])
+    below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
+    return dict(
+        hookload=tension[0] + model.block_weight,
+        surface_torque=torque[0],
+        top_drive_speed=w_td,
+        block_velocity=v_td,
+        block_position=block,
+        top_drive_angle=drive.rotation(t),
+        bit_depth=xb,
+        hole_depth=jnp.maximum(y.s, xb),
+        wob=wob,
+        tob=tob,
+        doc=d,
+        bit_speed=y.w[-1],
+        bit_velocity=y.v[-1],
+        rop=cut_rate(model, d, y.w[-1]),
+        element_velocity=y.v,
+        element_speed=y.w,
+        element_tension=0.5 * (tension + below_t),
+        element_torque=0.5 * (torque + below_q),
+        element_md=model.element_md(block, y.u),
+    )
+
+
+# -- construction -----------------------------------------------------------------------------
+class Well:
+    """The hole: survey, open-hole diameter [m], casing shoe MD [m] and casing ID [m], mud
+    density [kg/m³]."""
+
+    def __init__(self, survey: Survey, hole_diameter: float, casing_shoe_md: float = 0.0,
+                 casing_id: float | None = None, mud_density: float = 1350.0):
+        if not isinstance(survey, Survey):
+            raise TypeError("well.survey must be a jaxdrill.trajectory.Survey")
+        if not hole_diameter > 0:
+            raise ValueError("well.hole_diameter must be > 0 [m]")
+        if casing_shoe_md < 0:
+            raise ValueError("well.casing_shoe_md must be >= 0 [m]")
+        if casing_id is not None and not casing_id > 0:
+            raise ValueError("well.casing_id must be > 0 [m]")
+        if not (0 <= mud_density < RHO_STEEL):
+            raise ValueError("well.mud_density must be within 0..7840 kg/m³")
+        self.survey, self.hole_diameter = survey, float(hole_diameter)
+        self.casing_shoe_md, self.casing_id = float(casing_shoe_md), casing_id
+        self.mud_density = float(mud_density)
+
+    @property
+    def buoyancy_factor(self) -> float:
+        return 1.0 - self.mud_density / RHO_STEEL
+
+
+def _series(a, b):
+    return a * b / (a + b)
+
+
+def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_wob=None,
+                k_tq=None, mu_rock="linear", element_length=None, bit_depth=None,
+                mu_s_cased=0.25, mu_k_cased=0.20, mu_s_open=0.30, mu_k_open=0.25,
+                v_stribeck=0.05, v_reg=1e-3, c_bh_total=7500.0, c_bh_axial_total=None,
+                rayleigh_beta=2e-3, c_bit=0.0, doc_width=1e-6, omega_width=1e-2,
+                block_weight=0.0, geometry_step=None) -> Model:
+    """Discretise ``string`` in ``well`` into a :class:`Model`.
+
+    Args (SI): ``ccs`` [Pa] of a homogeneous rock, or ``formation`` (``jaxdrill.bit.Formation``)
+    by depth, or ``k_wob`` [N/m] and ``k_tq`` [N m/m] given directly. ``bit_depth`` [m MD] of the
+    bit at t = 0 (default: the string length, i.e. string top at the rotary table).
+    ``c_bh_total`` [N s/m] total tangential borehole damping shared by kind (``DAMPING_SHARES``);
+    ``c_bh_axial_total`` defaults to the seed's c_t ROP_ss / (RPM_ss π D_tj).
+    ``rayleigh_beta`` [s] gives structural damping c = β k of every spring.
+    ``v_reg`` [m/s] and ``omega_width`` [rad/s] are the friction and bit regularisation widths.
+    """
+    el = string.elements(element_length)
+    n = el.n
+    L_string = string.length
+    if bit_depth is None:
+        bit_depth = L_string
+    if bit_depth < L_string - 1e-9:
+        raise ValueError(f"bit_depth ({bit_depth:.2f} m) is shallower than the string length "
+                         f"({L_string:.2f} m): the string top would be above the rotary table")
+    bf = well.buoyancy_factor
+    mass = el.mass
+    ea, gj = el.EA, el.GJ
+    half = 0.5 * el.length
+    k_a = np.empty(n)
+    k_t = np.empty(n)
+    k_a[0], k_t[0] = ea[0] / half[0], gj[0] / half[0]
+    k_a[1:] = _series(ea[:-1] / half[:-1], ea[1:] / half[1:])
+    k_t[1:] = _series(gj[:-1] / half[:-1], gj[1:] / half[1:])
+
+    # borehole damping shared by kind, then by length within a kind
+    kinds = [KINDS[k] for k in el.kind]
+    present = sorted(set(kinds))
+    share_sum = sum(DAMPING_SHARES[k] for k in present)
+    c_t = np.zeros(n)
+    for k in present:
+        sel = np.array([kk == k for kk in kinds])
+        c_t[sel] = c_bh_total * DAMPING_SHARES[k] / share_sum * el.length[sel] / el.length[sel].sum()
+    d_c = el.contact_diameter
+    dh = well.hole_diameter
+    if c_bh_axial_total is None:
+        ratio = bitlaw.ROP_SS / (bitlaw.RPM_SS / 60.0 * np.pi * d_c)
+        c_a = c_t * ratio * d_c**2 / np.maximum(dh**2 - d_c**2, 1e-4)
+    else:
+        c_a = c_bh_axial_total * c_t / max(c_bh_total, 1e-12)
+
+    # rock
+    d_bit = string.bit.diameter
+    if k_wob is not None or k_tq is not None:
+        if k_wob is None or k_tq is None:
+            raise ValueError("give both k_wob and k_tq, or neither (then ccs/formation is used)")
+        fmd, kw, kt = np.array([0.0, 1.0]), np.full(2, float(k_wob)), np.full(2, float(k_tq))
+    else:
+        form = formation if formation is not None else bitlaw.Formation([0.0], [ccs])
+        fmd, fccs = form.profile(0.0, bit_depth + 5000.0)
+        kw = bitlaw.k_wob_from_ccs(fccs, d_bit)
+        kt = bitlaw.k_tq_from_ccs(fccs, d_bit, mu_rock)
+
+    # geometry table from the survey
+    md_max = max(float(well.survey.md[-1]), bit_depth) + 2000.0
+    step = geometry_step or max(0.5, min(5.0, float(np.min(el.length)) / 4.0))
+    grid = np.arange(0.0, md_max + step, step)
+    tang = tangent_at(well.survey, grid)
+
+    mask = np.isfinite(el.mu_s_override) | np.isfinite(el.mu_k_override)
+    mu_s_o = np.where(np.isfinite(el.mu_s_override), el.mu_s_override,
+                      np.where(np.isfinite(el.mu_k_override), el.mu_k_override, 0.0))
+    mu_k_o = np.where(np.isfinite(el.mu_k_override), el.mu_k_override, mu_s_o)
+    mu_s_o = np.maximum(mu_s_o, mu_k_o)
+
+    return Model(
+        mass=mass, inertia=el.inertia, k_axial=k_a, k_torsion=k_t,
+        c_axial=rayleigh_beta * k_a, c_torsion=rayleigh_beta * k_t,
+        weight=mass * G * bf, contact_radius=0.5 * d_c, length=el.length,
+        s_centre=el.s_centre, c_bh_tangential=c_t, c_bh_axial=c_a,
+        override_mask=mask.astype(float), mu_s_override=mu_s_o, mu_k_override=mu_k_o,
+        mu_s_cased=mu_s_cased, mu_k_cased=mu_k_cased, mu_s_open=mu_s_open, mu_k_open=mu_k_open,
+        v_stribeck=v_stribeck, v_reg=v_reg, casing_shoe_md=well.casing_shoe_md,
+        formation_md=fmd, k_wob=kw, k_tq=kt, c_bit=c_bit, doc_width=doc_width,
+        omega_width=omega_width, geo_md0=0.0, geo_step=step, geo_tangent=tang,
+        md_top0=bit_depth - L_string, string_length=L_string, block_weight=block_weight,
+        n_blades=int(string.bit.blades),
+    )
+
+
+def initial_state(model: Model, hole_depth=None, wob=0.0) -> State:
+    """Static equilibrium at rest: the string hanging (bit off bottom or just touching) or
+    resting on bottom with ``wob`` [N]. Friction is zero at rest, so the frictionless static
+    tensions T_j = Σ_{i≥j} W_i cos I_i − WOB are an exact equilibrium of the model.
+
+    ``hole_depth`` [m MD] defaults to the bit depth (bit touching bottom without load). The bit
+    is placed at ``md_top0 + string_length`` (the depth given to :func:`build_model`)."""
+    u0 = jnp.zeros(model.n)
+    # inclination at the unstretched position; the stretch (cm) does not change it materially
+    cos_inc = geometry(model, 0.0, u0).cos_inc
+    along = model.weight * cos_inc
+    tension = jnp.cumsum(along[::-1])[::-1] - wob
+    u = jnp.cumsum(tension / model.k_axial)
+    # shift so that the bit sits at the requested depth: u is relative to the block, and the
+    # block reference is chosen so that the bit is at md_top0 + string_length with this stretch
+    bit0 = model.md_top0 + model.string_length
+    model_md_top = model.md_top0 - u[-1]
+    if hole_depth is None:
+        hole_depth = bit0
+    k_wob, _ = model.rock(hole_depth)
+    if wob > 0:
+        d = wob / k_wob
+        s = bit0 - d
+    else:
+        s = jnp.asarray(hole_depth, float)
+        s = eqx.error_if(s, s < bit0 - 1e-9, "initial_state: hole_depth is above the bit; "
+                         "give hole_depth >= bit depth, or a wob > 0 for a bit on bottom")
+    y = State(u=u, phi=jnp.zeros(model.n), v=jnp.zeros(model.n), w=jnp.zeros(model.n),
+              s=jnp.asarray(s, float))
+    return y, model_md_top
+
+
+def place(model: Model, hole_depth=None, wob=0.0):
+    """(model, y0): the model with its string top placed so that the bit is at the build depth
+    in static equilibrium, and the equilibrium state."""
+    y0, md_top = initial_state(model, hole_depth, wob)
+    return eqx.tree_at(lambda m: m.md_top0, model, md_top), y0
+
+
+def stiffness_matrices(model: Model):
+    """Linear mass and stiffness matrices (numpy) of the axial and torsional chains, top drive
+    clamped: for modal analysis and tests."""
+    ka = np.asarray(model.k_axial)
+    kt = np.asarray(model.k_torsion)
+
+    def chain(k):
+        k_next = np.append(k[1:], 0.0)
+        return np.diag(k + k_next) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
+
+    return (np.diag(np.asarray(model.mass)), chain(ka), np.diag(np.asarray(model.inertia)),
+            chain(kt))
+

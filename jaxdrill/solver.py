@@ -1,0 +1,260 @@
+"""The simulator's own diffrax solver: a semi-implicit scheme for stiff friction.
+
+Why. Smoothed Coulomb friction is stiff: near zero sliding speed its slope is μ F_n / ε, so
+explicit solvers take steps set by the regularisation width ε, not by the dynamics (a probe:
+Tsit5 needed 55k steps for 120 s at N = 5 and 1.15M at N = 100). Dense implicit solvers
+(Kvaerno5) pay a dense Newton solve that grows as N³. This scheme keeps the structure.
+
+Scheme (one step of size h from t₀ with velocities x₀ = (v, ω) and positions q₀ = (u, φ)):
+- positions by the trapezoidal rule: q₁ = q₀ + h (x₀ + x₁)/2 − Δq_td (exact top-drive travel);
+- springs at the midpoint q_m = (q₀ + q₁)/2 (implicit midpoint: A-stable, no numerical damping
+  of the conservative part, second order);
+- dampers, friction, borehole drag and the bit law at the new velocities x₁ (backward Euler:
+  L-stable on the stiff, dissipative part); the contact normal force is taken at the predicted
+  midpoint positions (lagged, explicit).
+This is M (x₁ − x₀) = h F(t₁, q_m(x₁), x₁). It is solved by Newton's method with the exact
+Jacobian of every term except the lagged normal force. The Jacobian is block tridiagonal with
+2x2 blocks (axial and torsional velocity of one element are coupled by the friction law; springs
+and dampers couple neighbours), solved exactly by the block Thomas algorithm in a ``lax.scan``
+(O(N), constant compile time). A Newton update that would reverse the sliding direction of a
+component faster than the regularisation width lands it at zero instead: this keeps Newton out
+of the well-known overshoot cycle of sign-like functions when an element sticks.
+
+The rock surface s is advanced afterwards with the exact solution of ds/dt = a (z_bit − s)
+for frozen z_bit, which is stable for any h.
+
+Error control: fixed steps (chosen by the convergence study in ``experiments/``); after the
+last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
+``RESULTS.nonlinear_max_steps_reached`` (the solve fails with that reason, never silently).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .friction import contact_friction, smooth_relu
+from .model import (
+    State,
+    bit_forces,
+    contact_forces,
+    geometry,
+    node_from_springs,
+    normal_force,
+    spring_damping,
+    spring_elastic,
+)
+
+__all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
+
+
+def _inv2(a):
+    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+    adj = jnp.stack([jnp.stack([a[..., 1, 1], -a[..., 0, 1]], -1),
+                     jnp.stack([-a[..., 1, 0], a[..., 0, 0]], -1)], -2)
+    return adj / det[..., None, None]
+
+
+def block_tridiagonal_solve(diag, lower, upper, rhs):
+    """Solve a block-tridiagonal system with 2x2 diagonal blocks and diagonal off-diagonal blocks.
+
+    Row i reads ``diag[i] @ x[i] + lower[i] * x[i-1] + upper[i] * x[i+1] = rhs[i]``
+    (``diag`` (N, 2, 2), ``lower``/``upper``/``rhs`` (N, 2); ``lower[0]`` and ``upper[-1]``
+    are ignored). Block Thomas algorithm, no pivoting: the Newton matrices here are block
+    diagonally dominant (mass plus dissipation).
+    """
+    eye = jnp.eye(2)
+
+    def fwd(carry, row):
+        cp_prev, dp_prev = carry
+        d, lo, up, b = row
+        s = d - lo[:, None] * cp_prev
+        s_inv = _inv2(s)
+        cp = s_inv * up[None, :]  # S⁻¹ diag(up)
+        dp = s_inv @ (b - lo * dp_prev)
+        return (cp, dp), (cp, dp)
+
+    lower = lower.at[0].set(0.0)
+    upper = upper.at[-1].set(0.0)
+    _, (cps, dps) = jax.lax.scan(fwd, (0.0 * eye, jnp.zeros(2)), (diag, lower, upper, rhs))
+
+    def bwd(x_next, row):
+        cp, dp = row
+        x = dp - cp @ x_next
+        return x, x
+
+    _, xs = jax.lax.scan(bwd, jnp.zeros(2), (cps, dps), reverse=True)
+    return xs
+
+
+def _system(model, drive, t0, t1, y0: State):
+    """The implicit equation of one step: (residual(x), jacobian(x), finish(x))."""
+    h = t1 - t0
+    b0, b1 = drive.block_displacement(t0), drive.block_displacement(t1)
+    a0, a1 = drive.rotation(t0), drive.rotation(t1)
+    bm = drive.block_displacement(0.5 * (t0 + t1))
+    v_td1, w_td1 = drive.block_velocity(t1), drive.rotary_speed(t1)
+    db, da = b1 - b0, a1 - a0
+    m, jz = model.mass, model.inertia
+
+    # positions at the midpoint as functions of the unknown velocities
+    def mid(x):
+        u = y0.u + 0.25 * h * (y0.v + x[:, 0]) - 0.5 * db
+        phi = y0.phi + 0.25 * h * (y0.w + x[:, 1]) - 0.5 * da
+        return u, phi
+
+    # lagged quantities at the predicted midpoint: geometry, normal force
+    x0 = jnp.stack([y0.v, y0.w], axis=-1)
+    u_p, phi_p = mid(x0)
+    geo = geometry(model, bm, u_p)
+    t_el_p, _ = spring_elastic(model, u_p, phi_p)
+    xb_p = model.bit_depth(bm, u_p)
+    _, _, d_p, k_wob_p = bit_forces(model, y0.s, xb_p, y0.v[-1], y0.w[-1])
+    fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
+    gravity = model.weight * geo.cos_inc
+
+    def bit(vb, wb):  # bit reaction, through the midpoint bit depth
+        ub = y0.u[-1] + 0.25 * h * (y0.v[-1] + vb) - 0.5 * db
+        xb = model.md_top0 + bm + model.string_length + ub
+        wob, tob, _, _ = bit_forces(model, y0.s, xb, vb, wb)
+        return -wob, -tob
+
+    def residual(x):
+        u, phi = mid(x)
+        v, w = x[:, 0], x[:, 1]
+        t_el, q_el = spring_elastic(model, u, phi)
+        t_d, q_d = spring_damping(model, v, w, v_td1, w_td1)
+        fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
+        ca, cq = contact_forces(model, geo, fn, v, w)
+        ba, bq = bit(v[-1], w[-1])
+        fa = (fa + gravity + ca).at[-1].add(ba)
+        fq = (fq + cq).at[-1].add(bq)
+        return jnp.stack([m * (v - y0.v) - h * fa, jz * (w - y0.w) - h * fq], axis=-1)
+
+    # constant parts of the Newton matrix: mass, springs (through the midpoint), dampers
+    ka, kt = model.k_axial, model.k_torsion
+    ca_, ct_ = model.c_axial, model.c_torsion
+
+    def nxt(a):
+        return jnp.concatenate([a[1:], jnp.zeros(1)])
+
+    diag_a = m + h * (0.25 * h * (ka + nxt(ka)) + ca_ + nxt(ca_))
+    diag_t = jz + h * (0.25 * h * (kt + nxt(kt)) + ct_ + nxt(ct_))
+    off_a = -h * (0.25 * h * ka + ca_)  # coupling of element i with i-1 (spring i)
+    off_t = -h * (0.25 * h * kt + ct_)
+    lower = jnp.stack([off_a, off_t], axis=-1)
+    upper = jnp.concatenate([lower[1:], jnp.zeros((1, 2))], axis=0)
+    base = jnp.zeros((model.n, 2, 2)).at[:, 0, 0].set(diag_a).at[:, 1, 1].set(diag_t)
+    jac_local = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
+        contact_forces_one(model, geo, fn, v, w, i)), argnums=(0, 1)))
+    jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
+    idx = jnp.arange(model.n)
+
+    def newton_update(x):
+        res = residual(x)
+        jl = jac_local(x[:, 0], x[:, 1], idx)
+        jloc = jnp.stack([jl[0], jl[1]], axis=-1)  # (N, force, velocity)
+        jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
+        a = jax.lax.stop_gradient(base - h * jloc)
+        return block_tridiagonal_solve(a, jax.lax.stop_gradient(lower),
+                                       jax.lax.stop_gradient(upper), -res)
+
+    def finish(x):
+        v1, w1 = x[:, 0], x[:, 1]
+        u1 = y0.u + 0.5 * h * (y0.v + v1) - db
+        phi1 = y0.phi + 0.5 * h * (y0.w + w1) - da
+        xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
+        d1 = smooth_relu(xb1 - y0.s, model.doc_width)
+        rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
+        s1 = y0.s + d1 * (-jnp.expm1(-rate * h))
+        return State(u=u1, phi=phi1, v=v1, w=w1, s=s1)
+
+    return x0, newton_update, finish
+
+
+def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=20, rtol=1e-6,
+                       atol=1e-8):
+    """One step of the scheme described in the module docstring.
+
+    Newton iterates in a ``lax.while_loop`` on constants (no derivative flows through the
+    iterations); the converged velocities then take one more Newton update with everything
+    differentiable. Since the Newton matrix is exact and treated as a constant, that update's
+    derivative is the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for
+    forward and reverse mode alike.
+
+    Returns (y1, err): ``err`` is the last Newton update in units of the tolerance (the step
+    converged when err <= 1; inf when the state is not finite).
+    """
+    const = jax.lax.stop_gradient((model, drive, t0, t1, y0))
+    x0, update_c, _ = _system(*const)
+    r = jax.lax.stop_gradient(model.contact_radius)
+    guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
+    guard = jax.lax.stop_gradient(guard)
+
+    def err_of(x, dx):
+        scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r)
+        return jnp.max(jnp.abs(dx) / scale)
+
+    def cond(c):
+        k, _, err = c
+        return (k < max_iterations) & (err > 1.0)
+
+    def body(c):
+        k, x, _ = c
+        x_new = x + update_c(x)
+        flip = (x * x_new < 0) & (jnp.abs(x) > guard)
+        x_new = jnp.where(flip, 0.0, x_new)
+        return k + 1, x_new, err_of(x_new, x_new - x)
+
+    _, x_star, err = jax.lax.while_loop(cond, body, (0, x0, jnp.inf))
+    x_star = jax.lax.stop_gradient(x_star)
+    _, update, finish = _system(model, drive, t0, t1, y0)
+    x1 = x_star + update(x_star)  # differentiable, and one more (quadratic) Newton update
+    y1 = finish(x1)
+    finite = jnp.all(jnp.isfinite(x1)) & jnp.isfinite(y1.s)
+    return y1, jnp.where(finite, err, jnp.inf)
+
+
+def contact_forces_one(model, geo, fn, v, w, i):
+    """Friction and drag of element ``i`` alone (scalar v, w), for the per-element Jacobian."""
+    r = model.contact_radius[i]
+    fa, ft = contact_friction(v, w * r, fn[i], geo.mu_s[i], geo.mu_k[i], model.v_stribeck,
+                              model.v_reg)
+    return fa - model.c_bh_axial[i] * v, (ft - model.c_bh_tangential[i] * w * r) * r
+
+
+class SemiImplicit(diffrax.AbstractSolver):
+    """diffrax solver for :mod:`jaxdrill.model`: see the module docstring.
+
+    Use with ``diffrax.ConstantStepSize`` (or ``StepTo``) and ``args = (model, drive)``; the
+    term is the model's ``vector_field`` (used only for dense output of other solvers).
+    """
+
+    max_iterations: int = eqx.field(static=True, default=20)
+    rtol: float = eqx.field(static=True, default=1e-6)
+    atol: float = eqx.field(static=True, default=1e-8)
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def order(self, terms):
+        return 1
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del solver_state, made_jump
+        model, drive = args
+        y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations,
+                                     self.rtol, self.atol)
+        result = diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
+                                       diffrax.RESULTS.nonlinear_max_steps_reached)
+        return y1, None, dict(y0=y0, y1=y1), None, result
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
