@@ -1,0 +1,665 @@
+"""Scenario files: one TOML file describes a well, a string, the rock and the surface drive.
+
+Keys carry their unit as a suffix (``length_m = 2350`` or ``length_ft = 7710``, ``od_in``,
+``rop_m_per_h``, ``ccs_ksi``); suffixes are the names of :data:`jaxdrill.units.UNITS` and are
+converted to SI once, here, with :func:`jaxdrill.units.to_si` (dimension-checked). Every section's
+allowed fields are in :data:`SCHEMA`; ``datasets/scenarios/README.md`` documents each one (a test
+checks that every schema field is documented). Mistakes raise :class:`ScenarioError` naming the
+field path (``string.component[2].id_in``) and the fix.
+
+Sections: ``[scenario]``, ``[run]``, ``[well]`` (+ ``[well.survey]``), ``[rig]``,
+``[[string.component]]`` (top to bottom), ``[bit]``, ``[friction]``, ``[damping]``, ``[rock]``
+(+ ``[rock.formation]``), ``[[phase]]`` or ``[drive]`` (a measured drive log).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import units
+from .bit import Formation
+from .drive import OPERATIONS, Drive, Phase, from_log, from_phases
+from .model import Model, Well, build_model
+from .string import KINDS, Bit, Component, DrillString
+from .trajectory import Survey, build_hold_survey
+
+__all__ = ["ScenarioError", "Scenario", "RunOptions", "Field", "SCHEMA", "load_scenario",
+           "parse_scenario"]
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used: the message names the field path and the fix."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One allowed key of a section.
+
+    ``dim`` is a :mod:`jaxdrill.units` dimension (the key then needs a unit suffix) or one of
+    ``"number"``, ``"int"``, ``"str"``, ``"bool"`` (no suffix). ``check`` is ``">0"``, ``">=0"``,
+    ``"0..180deg"`` or ``""``; ``array`` means a list of numbers; ``aliases`` are other base
+    names for the same field (``weight`` for ``mass_per_length``); ``choices`` restrict a str.
+    """
+
+    name: str
+    dim: str
+    doc: str
+    default: object = None
+    check: str = ""
+    array: bool = False
+    aliases: tuple = ()
+    choices: tuple = ()
+
+
+_PLAIN = ("number", "int", "str", "bool")
+
+SCHEMA: dict[str, tuple[Field, ...]] = {
+    "scenario": (
+        Field("name", "str", "label of the scenario (plots, summary)"),
+        Field("description", "str", "free text: what the case is, its source"),
+    ),
+    "run": (
+        Field("duration", "time", "simulated time; default: the sum of the phase durations "
+              "(or the drive log's length)", check=">0"),
+        Field("dt", "time", "fixed step of the semi-implicit solver", 5e-3, ">0"),
+        Field("save_every", "time", "output interval of the result table", 0.1, ">0"),
+        Field("element_length", "length", "target element length for components without "
+              "n_elements", check=">0"),
+        Field("bit_depth", "length", "bit MD at t = 0; default: the string length (string top "
+              "at the rotary table)", check=">0"),
+        Field("hole_depth", "length", "hole MD at t = 0; default: the bit depth (bit touching "
+              "bottom). Deeper than the bit: bit off bottom", check=">0"),
+        Field("wob0", "force", "initial weight on bit of the static equilibrium", 0.0, ">=0"),
+    ),
+    "rig": (
+        Field("block_weight", "force", "travelling-block weight added to the hookload", 0.0,
+              ">=0"),
+    ),
+    "well": (
+        Field("hole_diameter", "length", "open-hole diameter; default: the bit diameter",
+              check=">0"),
+        Field("casing_shoe_md", "length", "MD of the last casing shoe (cased above)", 0.0, ">=0"),
+        Field("casing_id", "length", "casing inner diameter", check=">0"),
+        Field("mud_density", "density", "mud density (buoyancy)", 1350.0, ">=0"),
+    ),
+    "well.survey": (
+        Field("md", "length", "station measured depths, strictly increasing", array=True,
+              check=">=0"),
+        Field("inc", "angle", "station inclinations, within 0..180 degrees", array=True,
+              check="0..180deg"),
+        Field("azi", "angle", "station azimuths (default 0 at every station)", array=True),
+        Field("file", "str", "CSV of stations relative to the TOML file, with unit-suffixed "
+              "columns md_<unit>, inc_<unit>, azi_<unit> (azi optional)"),
+    ),
+    "well.survey.build_hold": (
+        Field("kop", "length", "kick-off point MD (vertical above)", check=">=0"),
+        Field("build_rate", "curvature", "build rate (e.g. build_rate_deg_per_30m)", check=">0"),
+        Field("hold_inc", "angle", "hold inclination", check="0..180deg"),
+        Field("td", "length", "total depth MD of the survey", check=">0"),
+        Field("azi", "angle", "azimuth of the well", 0.0),
+        Field("step", "length", "station spacing in the build", 30.0, ">0"),
+    ),
+    "string.component": (
+        Field("kind", "str", "component kind", choices=tuple(k for k in KINDS if k != "other")),
+        Field("name", "str", "label for tables and plots", ""),
+        Field("length", "length", "total length of the component", check=">0"),
+        Field("od", "length", "body outer diameter", check=">0"),
+        Field("id", "length", "body inner diameter, smaller than od", check=">=0"),
+        Field("tool_joint_od", "length", "tool-joint OD (drill pipe, HWDP), >= od", check=">0"),
+        Field("mass_per_length", "mass_per_length", "nominal air weight per length "
+              "(weight_lb_per_ft or mass_per_length_kg_per_m); default steel body", check=">0",
+              aliases=("weight",)),
+        Field("contact_od", "length", "contact diameter against the hole (stabiliser blade "
+              "OD); default by kind", check=">0", aliases=("blade_od",)),
+        Field("n_elements", "int", "lumped elements in this component", check=">0"),
+        Field("mu_s", "number", "static friction override for this component", check=">=0"),
+        Field("mu_k", "number", "kinetic friction override for this component", check=">=0"),
+    ),
+    "bit": (
+        Field("diameter", "length", "bit diameter", check=">0"),
+        Field("blades", "int", "number of blades (cuts per revolution)", 1, ">0"),
+        Field("mass", "mass", "bit mass, lumped into the last element", 0.0, ">=0"),
+    ),
+    "friction": (
+        Field("mu_s_cased", "number", "static friction coefficient in casing", 0.25, ">=0"),
+        Field("mu_k_cased", "number", "kinetic friction coefficient in casing", 0.20, ">=0"),
+        Field("mu_s_open", "number", "static friction coefficient in open hole", 0.30, ">=0"),
+        Field("mu_k_open", "number", "kinetic friction coefficient in open hole", 0.25, ">=0"),
+        Field("v_stribeck", "velocity", "Stribeck velocity of the static-to-kinetic decay", 0.05,
+              ">0"),
+        Field("v_reg", "velocity", "regularisation width of the friction law near zero speed",
+              1e-3, ">0"),
+    ),
+    "damping": (
+        Field("c_bh_total", "damping", "total tangential borehole damping, shared by kind",
+              7500.0, ">=0"),
+        Field("c_bh_axial_total", "damping", "total axial borehole damping; default from the "
+              "seed's ROP/RPM ratio", check=">=0"),
+        Field("rayleigh_beta", "time", "structural damping c = beta k of every spring", 2e-3,
+              ">=0"),
+    ),
+    "rock": (
+        Field("ccs", "pressure", "confined compressive strength of a homogeneous rock", 20e6,
+              ">0"),
+        Field("k_wob", "stiffness", "cutting WOB per depth of cut, given directly (with k_tq)",
+              check=">0"),
+        Field("k_tq", "force", "cutting TOB per depth of cut [N m/m = N], given directly (with "
+              "k_wob)", check=">0"),
+        Field("mu_rock", "str", "CCS-to-rock-friction correlation", "linear",
+              choices=("linear", "loglinear")),
+        Field("c_bit", "damping", "bit axial damping while in contact", 0.0, ">=0"),
+        Field("doc_width", "length", "regularisation width of the depth of cut", 1e-6, ">0"),
+        Field("omega_width", "angular_velocity", "regularisation width of the bit speed", 1e-2,
+              ">0"),
+    ),
+    "rock.formation": (
+        Field("top_md", "length", "tops of the layers, strictly increasing", array=True,
+              check=">=0"),
+        Field("ccs", "pressure", "CCS of each layer", array=True, check=">0"),
+        Field("transition", "length", "width over which each boundary is rounded", 0.0, ">=0"),
+        Field("noise", "number", "relative standard deviation of CCS noise", 0.0, ">=0"),
+        Field("noise_step", "length", "depth step of the noise", 0.05, ">0"),
+        Field("seed", "int", "random seed of the noise", 0, ">=0"),
+    ),
+    "phase": (
+        Field("operation", "str", "operation (sets the allowed signs of block velocity and "
+              "rotary speed)", choices=tuple(sorted(OPERATIONS))),
+        Field("name", "str", "label of the phase", ""),
+        Field("duration", "time", "phase duration", check=">0"),
+        Field("block_velocity", "velocity", "block velocity, down positive (signed)", 0.0,
+              aliases=("rop",)),
+        Field("speed", "velocity", "block speed magnitude; the sign follows the operation (up "
+              "for pooh*, back_ream)", check=">=0"),
+        Field("rotary_speed", "angular_velocity", "top-drive speed, clockwise positive "
+              "(rotary_speed_rpm, or the key rpm)", 0.0, aliases=("rpm_bare",)),
+        Field("ramp", "time", "linear ramp from the previous phase's values", 0.0, ">=0"),
+        Field("rocking_amplitude", "angular_velocity", "pipe-rocking sine amplitude on the "
+              "rotary speed", 0.0, ">=0"),
+        Field("rocking_period", "time", "pipe-rocking period", 20.0, ">0"),
+    ),
+    "drive": (
+        Field("log", "str", "CSV relative to the TOML file: time_<unit>, rotary_speed_<unit> "
+              "(or rpm), and block_velocity_<unit> or block_position_<unit> (down positive)"),
+    ),
+}
+
+# sub-tables allowed inside a section (they have their own schema entries)
+_SUBTABLES = {"well": ("survey",), "well.survey": ("build_hold",), "rock": ("formation",)}
+_TOP = ("scenario", "run", "rig", "well", "string", "bit", "friction", "damping", "rock",
+        "phase", "drive")
+
+
+def _unit_names(dim):
+    return [u for u, (d, _, _) in units.UNITS.items() if d == dim]
+
+
+def field_keys(f: Field) -> list[str]:
+    """Example spellings of a field's key (for messages and the README check)."""
+    if f.dim in _PLAIN:
+        return [f.name]
+    return [f"{f.name}_{u}" for u in _unit_names(f.dim)]
+
+
+def _describe(f: Field) -> str:
+    if f.dim in _PLAIN:
+        return f.name
+    return f"{f.name}_<{f.dim} unit>"
+
+
+def _fmt_path(path, key=None):
+    return f"{path}.{key}" if key is not None else path
+
+
+def _is_num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _match(key: str, fields: tuple[Field, ...]):
+    """(field, unit or None) for ``key``, or (None, None). Longest base name wins."""
+    cands = []
+    for f in fields:
+        for base in (f.name,) + tuple(a for a in f.aliases if a != "rpm_bare"):
+            if f.dim in _PLAIN:
+                if key == base:
+                    return f, None
+            elif key == base:
+                cands.append((len(base), f, ""))
+            elif key.startswith(base + "_"):
+                cands.append((len(base), f, key[len(base) + 1:]))
+        if "rpm_bare" in f.aliases and key == "rpm":
+            return f, "rpm"
+    if not cands:
+        return None, None
+    cands.sort(key=lambda c: -c[0])
+    return cands[0][1], cands[0][2]
+
+
+def parse_table(table: dict, section: str, path: str) -> dict:
+    """Check and convert one TOML table against ``SCHEMA[section]``: returns base name -> SI value
+    (defaults filled in; missing optional fields are ``None``)."""
+    fields = SCHEMA[section]
+    subs = _SUBTABLES.get(section, ())
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: must be a table ([{path}]), got {type(table).__name__}")
+    out: dict = {f.name: f.default for f in fields}
+    seen: dict[str, str] = {}
+    for key, val in table.items():
+        if key in subs:
+            continue
+        f, unit = _match(key, fields)
+        where = _fmt_path(path, key)
+        if f is None:
+            allowed = [_describe(g) for g in fields] + [f"[{path}.{s}]" for s in subs]
+            close = difflib.get_close_matches(key, [k for g in fields for k in field_keys(g)], 1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(f"{where}: unknown field.{hint} Allowed fields of [{path}]: "
+                                f"{', '.join(allowed)}")
+        if f.name in seen:
+            raise ScenarioError(f"{where}: {f.name} is already given as {seen[f.name]!r}; give "
+                                "it once, in one unit")
+        seen[f.name] = key
+        out[f.name] = _convert(val, f, unit, where)
+    return out
+
+
+def _convert(val, f: Field, unit, where):
+    if f.dim == "str":
+        if not isinstance(val, str):
+            raise ScenarioError(f"{where}: must be a string (in quotes), got {val!r}")
+        if f.choices and val not in f.choices:
+            raise ScenarioError(f"{where}: {val!r} is not allowed; use one of "
+                                f"{', '.join(f.choices)}")
+        return val
+    if f.dim == "bool":
+        if not isinstance(val, bool):
+            raise ScenarioError(f"{where}: must be true or false, got {val!r}")
+        return val
+    if f.dim not in _PLAIN:
+        if unit == "":
+            raise ScenarioError(f"{where}: needs a unit suffix, e.g. "
+                                f"{', '.join(field_keys(f)[:4])} (units of {f.dim}: "
+                                f"{', '.join(_unit_names(f.dim))})")
+        if unit not in units.UNITS:
+            raise ScenarioError(f"{where}: unknown unit {unit!r}; write the key as "
+                                f"{f.name}_<unit> with one of {', '.join(_unit_names(f.dim))}")
+        if units.UNITS[unit][0] != f.dim:
+            raise ScenarioError(f"{where}: {unit!r} is a unit of {units.UNITS[unit][0]}, but "
+                                f"{f.name} is a {f.dim}; use one of "
+                                f"{', '.join(_unit_names(f.dim))}")
+    if f.array:
+        if not isinstance(val, list) or not val or not all(_is_num(v) for v in val):
+            raise ScenarioError(f"{where}: must be a non-empty list of numbers, e.g. [0, 500]")
+        raw = np.asarray(val, float)
+    else:
+        if not _is_num(val):
+            raise ScenarioError(f"{where}: must be a number, got {val!r}")
+        if f.dim == "int" and int(val) != val:
+            raise ScenarioError(f"{where}: must be a whole number, got {val!r}")
+        raw = int(val) if f.dim == "int" else float(val)
+    if not np.all(np.isfinite(raw)):
+        raise ScenarioError(f"{where}: must be finite (no nan/inf)")
+    a = np.atleast_1d(np.asarray(raw, float))
+    off = (a <= 0) if f.check == ">0" else (a < 0) if f.check == ">=0" else np.zeros(a.shape, bool)
+    if np.any(off):
+        entry = f" (entry {int(np.argmax(off))})" if f.array else ""
+        word = "positive" if f.check == ">0" else "non-negative"
+        raise ScenarioError(f"{where}: must be {word}{entry}, got {val!r}; give "
+                            f"a {word} magnitude (directions come from the operation and the "
+                            "sign conventions, never from a negative length)")
+    if unit:
+        si = units.to_si(raw, unit)
+    else:
+        si = raw
+    if f.check == "0..180deg":
+        a = np.atleast_1d(np.asarray(si, float))
+        off = (a < 0) | (a > math.pi + 1e-12)
+        if np.any(off):
+            k = int(np.argmax(off))
+            raise ScenarioError(f"{where}: inclination must be within 0..180 degrees; entry {k} "
+                                f"is {math.degrees(a[k]):.3f} degrees (check the unit suffix: "
+                                "inc_deg or inc_rad)")
+    return si
+
+
+# -- sections to library objects ---------------------------------------------------------------
+def _reraise(path, fn, *a, **kw):
+    """Call a library constructor; its ValueError comes back with the field path in front."""
+    try:
+        return fn(*a, **kw)
+    except ScenarioError:
+        raise
+    except (ValueError, units.UnitError) as e:
+        raise ScenarioError(f"{path}: {e}") from None
+
+
+def _read_csv_columns(path: Path, where: str):
+    import pandas as pd
+
+    if not path.is_file():
+        raise ScenarioError(f"{where}: file {str(path)!r} not found (paths are relative to the "
+                            "scenario file)")
+    try:
+        return pd.read_csv(path)
+    except Exception as e:  # pandas raises many types for a bad file
+        raise ScenarioError(f"{where}: cannot read {str(path)!r} as CSV: {e}") from None
+
+
+def _column(df, base, dim, where, required=True):
+    """SI values of the column ``base_<unit>`` of ``df``; ``rpm`` alone counts for rotary speed."""
+    hits = [c for c in df.columns if c == base or c.startswith(base + "_")]
+    if base == "rotary_speed" and "rpm" in df.columns:
+        hits.append("rpm")
+    if not hits:
+        if required:
+            raise ScenarioError(f"{where}: no column {base}_<unit> (have {list(df.columns)}); "
+                                f"name it e.g. {base}_{_unit_names(dim)[0]}")
+        return None
+    if len(hits) > 1:
+        raise ScenarioError(f"{where}: several columns for {base}: {hits}; keep one")
+    col = hits[0]
+    unit = "rpm" if col == "rpm" else col[len(base) + 1:]
+    if unit not in units.UNITS or units.UNITS[unit][0] != dim:
+        raise ScenarioError(f"{where}: column {col!r}: unit {unit!r} is not a {dim} unit; use "
+                            f"one of {', '.join(_unit_names(dim))}")
+    vals = df[col].to_numpy(float)
+    if not np.all(np.isfinite(vals)):
+        raise ScenarioError(f"{where}: column {col!r} has empty or non-numeric cells")
+    return units.to_si(vals, unit)
+
+
+def _survey(tbl: dict, base: Path) -> Survey:
+    path = "well.survey"
+    p = parse_table(tbl, "well.survey", path)
+    if "build_hold" in tbl:
+        if p["md"] is not None or p["file"] is not None:
+            raise ScenarioError(f"{path}: give stations (md/inc/azi), file, or [well.survey."
+                                "build_hold], only one of them")
+        bh = parse_table(tbl["build_hold"], "well.survey.build_hold", path + ".build_hold")
+        for k in ("kop", "build_rate", "hold_inc", "td"):
+            if bh[k] is None:
+                raise ScenarioError(f"{path}.build_hold.{k}: missing; give e.g. "
+                                    f"{field_keys(_field('well.survey.build_hold', k))[0]}")
+        return _reraise(path + ".build_hold", build_hold_survey, bh["kop"], bh["build_rate"],
+                        bh["hold_inc"], bh["td"], azimuth=bh["azi"], step=bh["step"])
+    if p["file"] is not None:
+        if p["md"] is not None:
+            raise ScenarioError(f"{path}: give either stations (md/inc/azi) or file, not both")
+        where = f"{path}.file"
+        df = _read_csv_columns(base / p["file"], where)
+        md = _column(df, "md", "length", where)
+        inc = _column(df, "inc", "angle", where)
+        azi = _column(df, "azi", "angle", where, required=False)
+        names = {"md": f"{where} (md column)", "inc": f"{where} (inc column)"}
+    else:
+        if p["md"] is None or p["inc"] is None:
+            raise ScenarioError(f"{path}: give stations md_m = [...] and inc_deg = [...] "
+                                "(azi_deg optional), or file = \"survey.csv\", or a "
+                                "[well.survey.build_hold] table")
+        md, inc, azi = p["md"], p["inc"], p["azi"]
+        names = {k: f"{path}.{_key_for(tbl, 'well.survey', k)}" for k in ("md", "inc")}
+    if azi is None:
+        azi = np.zeros_like(md)
+    if not (len(md) == len(inc) == len(azi)):
+        raise ScenarioError(f"{path}: md, inc and azi need the same number of stations (got "
+                            f"{len(md)}, {len(inc)}, {len(azi)})")
+    if np.any(np.diff(md) <= 0):
+        k = int(np.argmax(np.diff(md) <= 0)) + 1
+        raise ScenarioError(f"{names['md']}: md must be strictly increasing; station {k} "
+                            f"({md[k]:.3f} m) is not deeper than station {k - 1} "
+                            f"({md[k - 1]:.3f} m). Sort the stations by md and drop duplicates")
+    off = (inc < 0) | (inc > math.pi + 1e-12)
+    if np.any(off):
+        k = int(np.argmax(off))
+        raise ScenarioError(f"{names['inc']}: inclination must be within 0..180 degrees; "
+                            f"station {k} has {math.degrees(inc[k]):.3f} degrees")
+    return _reraise(path, Survey, md, inc, azi)
+
+
+def _key_for(tbl, section, name):
+    """The key under which field ``name`` was given in ``tbl`` (None if absent)."""
+    for k in tbl:
+        f, _ = _match(k, SCHEMA[section])
+        if f is not None and f.name == name:
+            return k
+    return None
+
+
+def _field(section, name) -> Field:
+    return next(f for f in SCHEMA[section] if f.name == name)
+
+
+def _component(tbl: dict, path: str) -> Component:
+    p = parse_table(tbl, "string.component", path)
+    for k in ("kind", "length", "od", "id"):
+        if p[k] is None:
+            f = _field("string.component", k)
+            ex = field_keys(f)[0] if f.dim not in _PLAIN else f'{k} = "drill_pipe"'
+            raise ScenarioError(f"{path}.{k}: missing; every component needs kind, length, od "
+                                f"and id (e.g. {ex})")
+    if p["id"] >= p["od"]:
+        raise ScenarioError(f"{path}: id ({p['id'] / 0.0254:.4f} in) must be smaller than od "
+                            f"({p['od'] / 0.0254:.4f} in); check that id and od are not swapped "
+                            "and that their unit suffixes are right")
+    if p["tool_joint_od"] is not None and p["tool_joint_od"] < p["od"]:
+        raise ScenarioError(f"{path}.tool_joint_od: must be >= od; check the unit suffix")
+    if p["kind"] == "stabiliser" and p["contact_od"] is None:
+        raise ScenarioError(f"{path}.blade_od: a stabiliser needs its blade OD "
+                            "(blade_od_in = ...)")
+    return _reraise(path, Component, p["kind"], p["length"], p["od"], p["id"],
+                    p["tool_joint_od"], p["mass_per_length"], contact_od=p["contact_od"],
+                    n_elements=p["n_elements"], mu_s=p["mu_s"], mu_k=p["mu_k"], name=p["name"])
+
+
+def _phases(lst, path="phase") -> tuple[Phase, ...]:
+    if not isinstance(lst, list) or not lst:
+        raise ScenarioError(f"{path}: give the phases as [[phase]] tables")
+    out = []
+    for i, tbl in enumerate(lst):
+        where = f"{path}[{i}]"
+        p = parse_table(tbl, "phase", where)
+        for k in ("operation", "duration"):
+            if p[k] is None:
+                raise ScenarioError(f"{where}.{k}: missing; every phase needs operation and "
+                                    "duration (e.g. duration_s = 60)")
+        v = p["block_velocity"]
+        if p["speed"] is not None:
+            if _key_for(tbl, "phase", "block_velocity") is not None:
+                raise ScenarioError(f"{where}: give speed or block_velocity/rop, not both")
+            sign = OPERATIONS[p["operation"]][0]
+            if sign is None:
+                raise ScenarioError(f"{where}.speed: operation 'custom' has no direction; give "
+                                    "a signed block_velocity instead")
+            v = p["speed"] * sign
+        out.append(_reraise(where, Phase, p["operation"], p["duration"], v, p["rotary_speed"],
+                            p["ramp"], p["rocking_amplitude"], p["rocking_period"], p["name"]))
+    return tuple(out)
+
+
+def _drive_log(tbl, base: Path) -> Drive:
+    p = parse_table(tbl, "drive", "drive")
+    if p["log"] is None:
+        raise ScenarioError("drive.log: missing; give log = \"drive.csv\" or use [[phase]] "
+                            "tables instead of [drive]")
+    where = "drive.log"
+    df = _read_csv_columns(base / p["log"], where)
+    t = _column(df, "time", "time", where)
+    w = _column(df, "rotary_speed", "angular_velocity", where)
+    v = _column(df, "block_velocity", "velocity", where, required=False)
+    x = _column(df, "block_position", "length", where, required=False)
+    return _reraise(where, from_log, t, w, block_velocity=v, block_position=x)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """[run] in SI: duration [s], dt [s], save_every [s], hole_depth [m] or None, wob0 [N]."""
+
+    duration: float
+    dt: float = 5e-3
+    save_every: float = 0.1
+    hole_depth: float | None = None
+    wob0: float = 0.0
+
+
+@dataclass
+class Scenario:
+    """A loaded scenario: the (unplaced) :class:`Model`, the :class:`Drive`, run options, and
+    the objects they were built from."""
+
+    name: str
+    model: Model
+    drive: Drive
+    run: RunOptions
+    string: DrillString
+    well: Well
+    phases: tuple = ()
+    path: Path | None = None
+    description: str = ""
+    raw: dict = field(default_factory=dict, repr=False)
+
+    def run_simulation(self, progress: bool = False, dt: float | None = None, **kw):
+        """``jaxdrill.simulate`` with this scenario's options (``dt`` overrides [run].dt)."""
+        from .simulate import simulate
+
+        return simulate(self.model, self.drive, self.run.duration,
+                        dt=self.run.dt if dt is None else dt, save_every=self.run.save_every,
+                        hole_depth=self.run.hole_depth, wob0=self.run.wob0, progress=progress,
+                        **kw)
+
+
+def load_scenario(path) -> Scenario:
+    """Read a TOML scenario file (paths inside it are relative to the file)."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        try:
+            import tomli as tomllib
+        except ImportError:
+            raise ScenarioError("reading TOML needs Python >= 3.11 (tomllib) or the package "
+                                "tomli: pip install tomli") from None
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: scenario file not found")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    return parse_scenario(data, base=path.parent, path=path)
+
+
+def parse_scenario(data: dict, base=".", path=None) -> Scenario:
+    """Build a :class:`Scenario` from an already parsed TOML dict."""
+    base = Path(base)
+    for k in data:
+        if k not in _TOP:
+            close = difflib.get_close_matches(k, _TOP, 1)
+            hint = f" Did you mean [{close[0]}]?" if close else ""
+            raise ScenarioError(f"{k}: unknown section.{hint} Allowed sections: "
+                                f"{', '.join(_TOP)}")
+    meta = parse_table(data.get("scenario", {}), "scenario", "scenario")
+    run = parse_table(data.get("run", {}), "run", "run")
+    rig = parse_table(data.get("rig", {}), "rig", "rig")
+
+    # string
+    st = data.get("string")
+    if not isinstance(st, dict) or "component" not in st:
+        raise ScenarioError("string.component: missing; list the components top to bottom as "
+                            "[[string.component]] tables")
+    extra = [k for k in st if k != "component"]
+    if extra:
+        raise ScenarioError(f"string.{extra[0]}: unknown field; [string] holds only the "
+                            "[[string.component]] list")
+    comps = st["component"]
+    if not isinstance(comps, list) or not comps:
+        raise ScenarioError("string.component: write components as [[string.component]] tables")
+    components = [_component(c, f"string.component[{i}]") for i, c in enumerate(comps)]
+    bit = parse_table(data.get("bit", {}), "bit", "bit")
+    well_t = data.get("well")
+    if not isinstance(well_t, dict):
+        raise ScenarioError("well: missing [well] section (hole_diameter_in, survey, ...)")
+    w = parse_table(well_t, "well", "well")
+    if bit["diameter"] is None:
+        if w["hole_diameter"] is None:
+            raise ScenarioError("bit.diameter: missing; give bit.diameter_in (or "
+                                "well.hole_diameter_in)")
+        bit["diameter"] = w["hole_diameter"]
+    bit_obj = _reraise("bit", Bit, bit["diameter"], bit["blades"], bit["mass"])
+    string = _reraise("string", DrillString, components, bit_obj)
+
+    if "survey" not in well_t:
+        raise ScenarioError("well.survey: missing; give [well.survey] stations, file, or "
+                            "[well.survey.build_hold]")
+    survey = _survey(well_t["survey"], base)
+    hole_d = w["hole_diameter"] if w["hole_diameter"] is not None else bit["diameter"]
+    well = _reraise("well", Well, survey, hole_d, w["casing_shoe_md"], w["casing_id"],
+                    w["mud_density"])
+
+    fr = parse_table(data.get("friction", {}), "friction", "friction")
+    for a, b in (("mu_s_cased", "mu_k_cased"), ("mu_s_open", "mu_k_open")):
+        if fr[b] > fr[a]:
+            raise ScenarioError(f"friction.{b}: kinetic ({fr[b]}) must not exceed static "
+                                f"({fr[a]}) friction")
+    dm = parse_table(data.get("damping", {}), "damping", "damping")
+    rock_t = data.get("rock", {})
+    rk = parse_table(rock_t, "rock", "rock")
+    kw = dict(mu_rock=rk["mu_rock"], c_bit=rk["c_bit"], doc_width=rk["doc_width"],
+              omega_width=rk["omega_width"])
+    given_ccs = _key_for({k: v for k, v in rock_t.items() if k != "formation"}, "rock",
+                         "ccs") is not None
+    if (rk["k_wob"] is None) != (rk["k_tq"] is None):
+        raise ScenarioError("rock: give both k_wob_N_per_m and k_tq_N, or neither")
+    if rk["k_wob"] is not None:
+        if given_ccs or "formation" in rock_t:
+            raise ScenarioError("rock: give k_wob/k_tq, ccs or [rock.formation], only one")
+        kw.update(k_wob=rk["k_wob"], k_tq=rk["k_tq"])
+    elif "formation" in rock_t:
+        if given_ccs:
+            raise ScenarioError("rock: give ccs or [rock.formation], not both")
+        fm = parse_table(rock_t["formation"], "rock.formation", "rock.formation")
+        if fm["top_md"] is None or fm["ccs"] is None:
+            raise ScenarioError("rock.formation: give top_md_m = [...] and ccs_ksi = [...]")
+        kw["formation"] = _reraise("rock.formation", Formation, fm["top_md"], fm["ccs"],
+                                   fm["transition"], fm["noise"], fm["noise_step"], fm["seed"])
+    else:
+        kw["ccs"] = rk["ccs"]
+
+    if "phase" in data and "drive" in data:
+        raise ScenarioError("drive: give either [[phase]] tables or [drive] log, not both")
+    phases: tuple = ()
+    if "drive" in data:
+        drive = _drive_log(data["drive"], base)
+        default_t = float(drive.block_velocity.t[-1])
+    elif "phase" in data:
+        phases = _phases(data["phase"])
+        drive = _reraise("phase", from_phases, phases)
+        default_t = float(sum(p.duration for p in phases))
+    else:
+        raise ScenarioError("phase: missing; give the surface drive as [[phase]] tables "
+                            "(operation, duration_s, ...) or a [drive] log")
+
+    model = _reraise("model", build_model, string, well, element_length=run["element_length"],
+                     bit_depth=run["bit_depth"], mu_s_cased=fr["mu_s_cased"],
+                     mu_k_cased=fr["mu_k_cased"], mu_s_open=fr["mu_s_open"],
+                     mu_k_open=fr["mu_k_open"], v_stribeck=fr["v_stribeck"], v_reg=fr["v_reg"],
+                     c_bh_total=dm["c_bh_total"], c_bh_axial_total=dm["c_bh_axial_total"],
+                     rayleigh_beta=dm["rayleigh_beta"], block_weight=rig["block_weight"], **kw)
+    bit_depth = run["bit_depth"] if run["bit_depth"] is not None else string.length
+    if run["hole_depth"] is not None and run["hole_depth"] < bit_depth - 1e-9:
+        raise ScenarioError(f"run.hole_depth: {run['hole_depth']:.2f} m is above the bit "
+                            f"({bit_depth:.2f} m); give hole_depth >= bit depth, or wob0 for a "
+                            "bit on bottom")
+    opts = RunOptions(duration=run["duration"] or default_t, dt=run["dt"],
+                      save_every=run["save_every"], hole_depth=run["hole_depth"],
+                      wob0=run["wob0"])
+    if opts.dt > opts.save_every:
+        raise ScenarioError(f"run.dt: the step ({opts.dt} s) must not exceed save_every "
+                            f"({opts.save_every} s)")
+    name = meta["name"] or (Path(path).stem if path else "scenario")
+    return Scenario(name=name, model=model, drive=drive, run=opts, string=string, well=well,
+                    phases=phases, path=Path(path) if path else None,
+                    description=meta["description"] or "", raw=data)
