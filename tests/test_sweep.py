@@ -1,0 +1,124 @@
+"""Sweeps: designs, chunked vmap equals per-row calls, resume after a kill, dask executor."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxdrill.sweep import grid_design, heatmap, random_design, sweep
+
+
+def toy(row):
+    """A cheap scenario: metrics of a damped oscillation with frequency a and damping b."""
+    t = jnp.linspace(0.0, 10.0, 201)
+    x = jnp.exp(-row["b"] * t) * jnp.sin(row["a"] * t)
+    return {"peak": jnp.max(x), "energy": jnp.sum(x**2) * 0.05}
+
+
+def test_designs():
+    g = grid_design(a=[1, 2, 3], b=[0.1, 0.2])
+    assert len(g) == 6 and set(g.columns) == {"a", "b"}
+    assert sorted(set(g.a)) == [1, 2, 3]
+    r = random_design({"a": (1, 3), "b": (0.01, 1.0)}, 64, seed=1, log=("b",))
+    assert len(r) == 64 and r.a.between(1, 3).all() and r.b.between(0.01, 1.0).all()
+    # Latin hypercube: one sample per stratum in each dimension
+    assert sorted(np.floor((r.a - 1) / 2 * 64).astype(int)) == list(range(64))
+    assert sorted(np.floor(np.log(r.b / 0.01) / np.log(100) * 64).astype(int)) == list(range(64))
+
+
+def test_chunked_sweep_equals_rows_and_writes_tidy_table(tmp_path):
+    design = grid_design(a=np.linspace(1, 3, 5), b=[0.1, 0.3, 0.5])
+    out = sweep(toy, design, chunk_size=4, out_path=tmp_path / "s", progress=False)
+    assert list(out.columns) == ["scenario", "a", "b", "peak", "energy"]
+    assert len(out) == 15 and out.scenario.tolist() == list(range(15))
+    for i, row in design.iterrows():
+        alone = toy({k: jnp.asarray(v) for k, v in row.items()})
+        assert out.loc[i, "peak"] == pytest.approx(float(alone["peak"]), rel=1e-12)
+        assert out.loc[i, "energy"] == pytest.approx(float(alone["energy"]), rel=1e-12)
+    files = sorted(os.listdir(tmp_path / "s"))
+    assert "manifest.json" in files and sum(f.startswith("chunk_") for f in files) == 4
+    # a second call reads everything from disk and gives the same table
+    again = sweep(toy, design, chunk_size=4, out_path=tmp_path / "s", progress=False)
+    assert again.attrs["computed_chunks"] == [] and again.attrs["skipped_chunks"] == [0, 1, 2, 3]
+    pd.testing.assert_frame_equal(out, again, check_exact=False, rtol=1e-14)
+    with pytest.raises(ValueError, match="different sweep"):
+        sweep(toy, design.iloc[:7], chunk_size=4, out_path=tmp_path / "s", progress=False)
+
+
+_SCRIPT = textwrap.dedent("""
+    import sys, time, jax, jax.numpy as jnp, numpy as np
+    sys.path.insert(0, {tests!r})
+    from jaxdrill.sweep import grid_design, sweep
+    from test_sweep import toy
+
+    def slow(row):  # one host sleep per chunk, so the parent can kill us mid-sweep
+        out = toy(row)
+        s = jax.pure_callback(lambda x: (time.sleep(0.4), x)[1],
+                              jax.ShapeDtypeStruct((), jnp.float64), row["a"],
+                              vmap_method="expand_dims")
+        out["peak"] = out["peak"] + 0.0 * s
+        return out
+
+    design = grid_design(a=np.linspace(1, 3, 10), b=[0.1, 0.3, 0.5, 0.7])
+    sweep(slow, design, chunk_size=4, out_path={out!r}, progress=False)
+""")
+
+
+def test_resume_after_kill(tmp_path):
+    out = str(tmp_path / "r")
+    script = tmp_path / "run.py"
+    script.write_text(_SCRIPT.format(tests=os.path.dirname(__file__), out=out))
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            n = len([f for f in os.listdir(out) if f.startswith("chunk_")]) \
+                if os.path.isdir(out) else 0
+            if n >= 3 or proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    chunks = sorted(f for f in os.listdir(out) if f.startswith("chunk_"))
+    n_done = len(chunks)
+    assert 3 <= n_done < 10  # killed midway: 10 chunks in all
+    design = grid_design(a=np.linspace(1, 3, 10), b=[0.1, 0.3, 0.5, 0.7])
+    res = sweep(toy, design, chunk_size=4, out_path=out, progress=False)
+    assert res.attrs["skipped_chunks"] == list(range(n_done))
+    assert res.attrs["computed_chunks"] == list(range(n_done, 10))
+    full = sweep(toy, design, chunk_size=4, progress=False)
+    np.testing.assert_allclose(res[["peak", "energy"]], full[["peak", "energy"]], rtol=1e-13)
+    assert res.scenario.tolist() == list(range(40))
+
+
+def test_dask_local_cluster_same_result(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    design = grid_design(a=np.linspace(1, 3, 6), b=[0.1, 0.5])
+    local = sweep(toy, design, chunk_size=5, progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        dist = sweep(toy, design, chunk_size=5, out_path=tmp_path / "d", progress=False,
+                     executor=client)
+    pd.testing.assert_frame_equal(local, dist, check_exact=False, rtol=1e-14)
+    assert len([f for f in os.listdir(tmp_path / "d") if f.startswith("chunk_")]) == 3
+
+
+def test_heatmap_draws(tmp_path):
+    design = grid_design(a=np.linspace(1, 3, 4), b=[0.1, 0.3, 0.5])
+    out = sweep(toy, design, chunk_size=12, progress=False)
+    ax = heatmap(out, "a", "b", "peak", contour=0.5)
+    ax.figure.savefig(tmp_path / "h.png")
+    assert (tmp_path / "h.png").stat().st_size > 1000
