@@ -87,7 +87,7 @@ def bit_reaction(penetration, v_bit, w_bit, k_wob, k_tq, c_bit, doc_width, omega
     """
     d = smooth_relu(penetration, doc_width)
     contact = smooth_step(penetration, doc_width)
-    wob = smooth_relu(k_wob * d + c_bit * v_bit * contact, force_width)
+    wob = smooth_relu(k_wob * d + c_bit * v_bit, force_width) * contact
     tob = k_tq * d * smooth_sign(w_bit, omega_width)
     return wob, tob, d
 

@@ -21,7 +21,8 @@ component faster than the regularisation width lands it at zero instead: this ke
 of the well-known overshoot cycle of sign-like functions when an element sticks.
 
 The rock surface s is advanced afterwards with the exact solution of ds/dt = a (z_bit − s)
-for frozen z_bit, which is stable for any h.
+for z_bit linear over the step (stable for any h, and exact in steady drilling: DOC = ROP/RPS
+holds at any step size); it only advances forwards (no cutting off bottom).
 
 Error control: fixed steps (chosen by the convergence study in ``experiments/``); after the
 last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
@@ -167,10 +168,14 @@ def _system(model, drive, t0, t1, y0: State):
         v1, w1 = x[:, 0], x[:, 1]
         u1 = y0.u + 0.5 * h * (y0.v + v1) - db
         phi1 = y0.phi + 0.5 * h * (y0.w + w1) - da
+        # rock surface: exact solution of ds/dt = a (z_bit − s) with z_bit linear in the step
+        xb0 = model.md_top0 + b0 + model.string_length + y0.u[-1]
         xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
-        d1 = smooth_relu(xb1 - y0.s, model.doc_width)
         rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
-        s1 = y0.s + d1 * (-jnp.expm1(-rate * h))
+        decay = -jnp.expm1(-rate * h)  # 1 − exp(−a h)
+        vel = (xb1 - xb0) / h
+        ds = (xb0 - y0.s) * decay + vel * (h - decay / rate)
+        s1 = y0.s + smooth_relu(ds, model.doc_width * decay)
         return State(u=u1, phi=phi1, v=v1, w=w1, s=s1)
 
     return x0, newton_update, finish
