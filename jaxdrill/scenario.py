@@ -259,11 +259,12 @@ def parse_table(table: dict, section: str, path: str) -> dict:
             hint = f" Did you mean {close[0]!r}?" if close else ""
             raise ScenarioError(f"{where}: unknown field.{hint} Allowed fields of [{path}]: "
                                 f"{', '.join(allowed)}")
+        value = _convert(val, f, unit, where)
         if f.name in seen:
             raise ScenarioError(f"{where}: {f.name} is already given as {seen[f.name]!r}; give "
                                 "it once, in one unit")
         seen[f.name] = key
-        out[f.name] = _convert(val, f, unit, where)
+        out[f.name] = value
     return out
 
 
@@ -281,16 +282,15 @@ def _convert(val, f: Field, unit, where):
         return val
     if f.dim not in _PLAIN:
         if unit == "":
-            raise ScenarioError(f"{where}: needs a unit suffix, e.g. "
-                                f"{', '.join(field_keys(f)[:4])} (units of {f.dim}: "
-                                f"{', '.join(_unit_names(f.dim))})")
+            raise ScenarioError(f"{where}: needs a unit suffix; write one of "
+                                f"{', '.join(field_keys(f))}")
         if unit not in units.UNITS:
-            raise ScenarioError(f"{where}: unknown unit {unit!r}; write the key as "
-                                f"{f.name}_<unit> with one of {', '.join(_unit_names(f.dim))}")
+            raise ScenarioError(f"{where}: unknown unit {unit!r}; write the key as one of "
+                                f"{', '.join(field_keys(f))} (units of jaxdrill.units.UNITS)")
         if units.UNITS[unit][0] != f.dim:
             raise ScenarioError(f"{where}: {unit!r} is a unit of {units.UNITS[unit][0]}, but "
-                                f"{f.name} is a {f.dim}; use one of "
-                                f"{', '.join(_unit_names(f.dim))}")
+                                f"{f.name} is a {f.dim}; write one of "
+                                f"{', '.join(field_keys(f))}")
     if f.array:
         if not isinstance(val, list) or not val or not all(_is_num(v) for v in val):
             raise ScenarioError(f"{where}: must be a non-empty list of numbers, e.g. [0, 500]")
@@ -320,8 +320,9 @@ def _convert(val, f: Field, unit, where):
         off = (a < 0) | (a > math.pi + 1e-12)
         if np.any(off):
             k = int(np.argmax(off))
-            raise ScenarioError(f"{where}: inclination must be within 0..180 degrees; entry {k} "
-                                f"is {math.degrees(a[k]):.3f} degrees (check the unit suffix: "
+            what = "station" if "survey." in where and f.array else "entry"
+            raise ScenarioError(f"{where}: inclination must be within 0..180 degrees; {what} "
+                                f"{k} is {math.degrees(a[k]):.3f} degrees (check the unit suffix: "
                                 "inc_deg or inc_rad)")
     return si
 
@@ -496,13 +497,15 @@ def _drive_log(tbl, base: Path) -> Drive:
 
 @dataclass(frozen=True)
 class RunOptions:
-    """[run] in SI: duration [s], dt [s], save_every [s], hole_depth [m] or None, wob0 [N]."""
+    """[run] in SI: duration [s], dt [s], save_every [s], hole_depth [m] or None, wob0 [N],
+    element_length [m] or None."""
 
     duration: float
     dt: float = 5e-3
     save_every: float = 0.1
     hole_depth: float | None = None
     wob0: float = 0.0
+    element_length: float | None = None
 
 
 @dataclass
@@ -655,7 +658,7 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
                             "bit on bottom")
     opts = RunOptions(duration=run["duration"] or default_t, dt=run["dt"],
                       save_every=run["save_every"], hole_depth=run["hole_depth"],
-                      wob0=run["wob0"])
+                      wob0=run["wob0"], element_length=run["element_length"])
     if opts.dt > opts.save_every:
         raise ScenarioError(f"run.dt: the step ({opts.dt} s) must not exceed save_every "
                             f"({opts.save_every} s)")

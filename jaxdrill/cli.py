@@ -1,0 +1,173 @@
+"""The ``jaxdrill`` command line.
+
+``jaxdrill simulate SCENARIO.toml --out DIR`` writes ``DIR/result.csv`` (SI, the columns of
+:meth:`jaxdrill.Result.to_pandas`), ``DIR/summary.json`` and the standard figures. A bad scenario
+prints the :class:`~jaxdrill.scenario.ScenarioError` message (no traceback) and exits with 2.
+``jaxdrill tnd ...`` is registered when ``calibration.cli_tnd`` is importable (it lives outside
+the library: the CLI may dispatch to ``calibration`` lazily, never the reverse).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "build_parser", "summarise"]
+
+_RPM = 60.0 / (2.0 * math.pi)
+
+
+def _add_simulate(sub):
+    p = sub.add_parser("simulate", help="simulate a TOML scenario and write the result table, "
+                       "a summary and plots",
+                       description="Simulate a scenario file (see datasets/scenarios/README.md).")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--out", required=True, help="output directory (created if missing)")
+    p.add_argument("--dt", type=float, default=None, help="solver step [s]; overrides [run].dt")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="result table format (parquet needs pyarrow installed)")
+    p.set_defaults(_handler=_simulate)
+
+
+def _add_tnd(sub):
+    """Register ``tnd`` from ``calibration.cli_tnd`` if present; its absence is not an error."""
+    try:
+        if importlib.util.find_spec("calibration.cli_tnd") is None:
+            return
+        from calibration import cli_tnd
+    except Exception:  # a broken optional module must never break `jaxdrill simulate`
+        return
+    if not (hasattr(cli_tnd, "add_parser") and hasattr(cli_tnd, "run")):
+        return
+    p = cli_tnd.add_parser(sub)
+    p.set_defaults(_handler=lambda args: 0 if cli_tnd.run(args) is not None else 1)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="jaxdrill", description="Drill-string dynamics simulator.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    _add_simulate(sub)
+    _add_tnd(sub)
+    return ap
+
+
+def _window_stats(t, ch, t0, t1) -> dict:
+    """Means and extremes of the main channels over t0 <= t <= t1 (field and SI units)."""
+    sel = (t >= t0) & (t <= t1)
+    if not np.any(sel):
+        return {}
+    w = np.asarray(ch["bit_speed"])[sel]
+    mean_w = float(np.mean(w))
+    out = {
+        "t_start_s": float(t0), "t_end_s": float(t1),
+        "mean_wob_N": float(np.mean(np.asarray(ch["wob"])[sel])),
+        "mean_tob_N_m": float(np.mean(np.asarray(ch["tob"])[sel])),
+        "mean_rop_m_per_h": float(np.mean(np.asarray(ch["rop"])[sel]) * 3600.0),
+        "mean_hookload_N": float(np.mean(np.asarray(ch["hookload"])[sel])),
+        "mean_surface_torque_N_m": float(np.mean(np.asarray(ch["surface_torque"])[sel])),
+        "mean_bit_rpm": mean_w * _RPM,
+        "max_bit_rpm": float(np.max(w)) * _RPM,
+        "min_bit_rpm": float(np.min(w)) * _RPM,
+    }
+    # stick-slip severity (max - min) / (2 mean) of the bit speed (a common field definition)
+    out["stick_slip_severity"] = (float((np.max(w) - np.min(w)) / (2 * mean_w))
+                                  if abs(mean_w) > 1e-6 else None)
+    return out
+
+
+def summarise(res, drive, scenario=None) -> dict:
+    """Key numbers of a result: final ROP, per-phase means (WOB, TOB, ROP, hookload, torque),
+    bit speed extremes and stick-slip severity, first bit motion times. SI with unit suffixes
+    (rpm and m/h where named so)."""
+    t = np.asarray(res.ts)
+    ch = {k: np.asarray(v) for k, v in res.channels.items()}
+    starts = list(getattr(drive, "phase_starts", ()) or [0.0])
+    names = list(getattr(drive, "phase_names", ()) or ["log"])
+    ends = starts[1:] + [float(t[-1])]
+    phases = []
+    for name, a, b in zip(names, starts, ends):
+        st = _window_stats(t, ch, a, min(b, float(t[-1])))
+        if st:
+            phases.append({"name": name, **st})
+    bit_rpm = ch["bit_speed"] * _RPM
+    moving = np.nonzero(np.abs(bit_rpm) > 1.0)[0]
+    v_bit = ch["bit_velocity"] * 3600.0
+    axial = np.nonzero(np.abs(v_bit) > 1.0)[0]
+    out = {
+        "scenario": getattr(scenario, "name", ""),
+        "duration_s": float(t[-1]),
+        "n_elements": int(ch["element_speed"].shape[1]),
+        "final_rop_m_per_h": float(ch["rop"][-1] * 3600.0),
+        "final_bit_depth_m": float(ch["bit_depth"][-1]),
+        "final_hole_depth_m": float(ch["hole_depth"][-1]),
+        "max_bit_rpm": float(np.max(bit_rpm)),
+        "min_bit_rpm": float(np.min(bit_rpm)),
+        "first_bit_rotation_s": float(t[moving[0]]) if moving.size else None,
+        "first_bit_axial_motion_s": float(t[axial[0]]) if axial.size else None,
+        "last_phase": phases[-1] if phases else {},
+        "phases": phases,
+        "num_steps": int(np.asarray(res.stats.get("num_steps", 0))),
+    }
+    return out
+
+
+def _simulate(args) -> int:
+    from .plots import element_labels, save_standard_plots
+    from .scenario import load_scenario
+
+    if args.format == "parquet" and importlib.util.find_spec("pyarrow") is None:
+        print("jaxdrill: --format parquet needs pyarrow (pip install pyarrow); "
+              "use --format csv", file=sys.stderr)
+        return 2
+    sc = load_scenario(args.scenario)
+    if args.dt is not None and not args.dt > 0:
+        print("jaxdrill: --dt must be > 0 [s]", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = sc.run_simulation(progress=not args.no_progress, dt=args.dt)
+    wall = time.perf_counter() - t0
+    df = res.to_pandas()
+    if args.format == "parquet":
+        table = out / "result.parquet"
+        df.to_parquet(table)
+    else:
+        table = out / "result.csv"
+        df.to_csv(table)
+    summary = summarise(res, sc.drive, sc)
+    summary["wall_time_s"] = wall
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    written = [table, out / "summary.json"]
+    if not args.no_plots:
+        labels = element_labels(sc.string, sc.run.element_length)
+        written += save_standard_plots(res, out, sc.drive, name=sc.name, labels=labels)
+    print(f"jaxdrill: {sc.name}: {summary['duration_s']:.1f} s simulated in {wall:.1f} s; "
+          f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``jaxdrill`` command; returns the exit code."""
+    from .scenario import ScenarioError
+
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args._handler(args) or 0)
+    except ScenarioError as e:
+        print(f"jaxdrill: error in scenario: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

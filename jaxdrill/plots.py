@@ -1,0 +1,135 @@
+"""Standard figures of a :class:`jaxdrill.Result`: surface, downhole and per-element channels.
+
+Plots are in field units for readability (klbf, kft·lbf, rpm, m/h), converted once here with
+:func:`jaxdrill.units.from_si`; the result table itself stays SI. matplotlib's Agg backend is
+used, so no display is needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .units import from_si
+
+__all__ = ["surface_figure", "downhole_figure", "elements_figure", "save_standard_plots"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _phases(ax, phase_starts, phase_names):
+    """Dotted lines at phase starts (labels on the top axis only)."""
+    for t0 in phase_starts:
+        ax.axvline(t0, color="0.6", ls=":", lw=0.8)
+
+
+def _label_phases(ax, phase_starts, phase_names):
+    for t0, name in zip(phase_starts, phase_names):
+        ax.text(t0, 1.02, name, transform=ax.get_xaxis_transform(), fontsize=7, color="0.3")
+
+
+def _grid(panels, title, res, drive):
+    plt = _plt()
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 1.9 * len(panels) + 0.6), sharex=True)
+    t = np.asarray(res.ts)
+    starts = getattr(drive, "phase_starts", ()) if drive is not None else ()
+    names = getattr(drive, "phase_names", ()) if drive is not None else ()
+    for ax, (ylabel, curves) in zip(axes, panels):
+        for label, y in curves:
+            ax.plot(t, y, lw=1.0, label=label)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.grid(alpha=0.3)
+        if len(curves) > 1:
+            ax.legend(fontsize=7, loc="best", ncol=min(len(curves), 6))
+        _phases(ax, starts, names)
+    _label_phases(axes[0], starts, names)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def surface_figure(res, drive=None, title="surface"):
+    """Hookload, surface torque, top-drive speed, block position."""
+    c = res.channels
+    panels = [
+        ("hookload [klbf]", [("", from_si(np.asarray(c["hookload"]), "klbf"))]),
+        ("surface torque [kft·lbf]", [("", from_si(np.asarray(c["surface_torque"]), "kft_lbf"))]),
+        ("top-drive speed [rpm]", [("", from_si(np.asarray(c["top_drive_speed"]), "rpm"))]),
+        ("block position [m, down +]", [("", np.asarray(c["block_position"]))]),
+    ]
+    return _grid(panels, title, res, drive)
+
+
+def downhole_figure(res, drive=None, title="downhole"):
+    """WOB, TOB, depth of cut, bit speed, ROP, bit and hole depth."""
+    c = res.channels
+    panels = [
+        ("WOB [klbf]", [("", from_si(np.asarray(c["wob"]), "klbf"))]),
+        ("TOB [kft·lbf]", [("", from_si(np.asarray(c["tob"]), "kft_lbf"))]),
+        ("depth of cut [in]", [("", from_si(np.asarray(c["doc"]), "in"))]),
+        ("bit speed [rpm]", [("", from_si(np.asarray(c["bit_speed"]), "rpm"))]),
+        ("ROP [m/h]", [("", from_si(np.asarray(c["rop"]), "m_per_h"))]),
+        ("depth [m MD]", [("bit", np.asarray(c["bit_depth"])),
+                          ("hole", np.asarray(c["hole_depth"]))]),
+    ]
+    return _grid(panels, title, res, drive)
+
+
+def elements_figure(res, drive=None, title="elements", labels=None):
+    """Axial velocity [m/h] and rotary speed [rpm] of every element (top to bottom)."""
+    c = res.channels
+    v = from_si(np.asarray(c["element_velocity"]), "m_per_h")
+    w = from_si(np.asarray(c["element_speed"]), "rpm")
+    n = v.shape[1]
+    labels = labels or [f"el {i + 1}" for i in range(n)]
+    panels = [
+        ("axial velocity [m/h, down +]", [(labels[i], v[:, i]) for i in range(n)]
+         + [("block", from_si(np.asarray(c["block_velocity"]), "m_per_h"))]),
+        ("rotary speed [rpm]", [(labels[i], w[:, i]) for i in range(n)]
+         + [("top drive", from_si(np.asarray(c["top_drive_speed"]), "rpm"))]),
+    ]
+    fig = _grid(panels, title, res, drive)
+    for ax in fig.axes:  # the surface reference dashed, so the elements stand out
+        ax.lines[n].set_linestyle("--")
+        ax.lines[n].set_color("k")
+    return fig
+
+
+def element_labels(string, element_length=None) -> list[str]:
+    """'DP 1/3', 'HWDP', ... for the elements of a :class:`jaxdrill.DrillString`."""
+    el = string.elements(element_length)
+    out = []
+    for ci in el.component:
+        comp = string.components[ci]
+        k = int(np.sum(el.component == ci))
+        j = sum(1 for x in out if x[0] == ci) + 1
+        out.append((ci, (comp.name or comp.kind) + (f" {j}/{k}" if k > 1 else "")))
+    return [s for _, s in out]
+
+
+def save_standard_plots(res, out_dir, drive=None, name="", labels=None) -> list[Path]:
+    """Write surface.png, downhole.png and elements.png to ``out_dir``; returns the paths."""
+    plt = _plt()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    prefix = f"{name}: " if name else ""
+    paths = []
+    for fname, fn, title in (("surface.png", surface_figure, "surface channels"),
+                             ("downhole.png", downhole_figure, "downhole channels"),
+                             ("elements.png", elements_figure, "element speeds")):
+        kw = {"labels": labels} if fn is elements_figure else {}
+        fig = fn(res, drive, title=prefix + title, **kw)
+        p = out_dir / fname
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
