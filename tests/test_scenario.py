@@ -71,8 +71,8 @@ TINY_FIELD = {
     "bit": {"diameter_in": _in(0.31115)},
     "rock": {"ccs_psi": 100e6 / 6894.757293168},
     "phase": [
-        {"operation": "drill", "duration_s": 3.0, "rop_m_per_h": 18.0, "rpm": 10.0 * 60 / (2 * np.pi),
-         "ramp_s": 1.0},
+        {"operation": "drill", "duration_s": 3.0, "rop_m_per_h": 18.0,
+         "rpm": 10.0 * 60 / (2 * np.pi), "ramp_s": 1.0},
         {"operation": "stop_axial", "duration_s": 2.0, "rotary_speed_rpm": 10.0 * 60 / (2 * np.pi)},
     ],
 }
@@ -179,7 +179,8 @@ def test_missing_fields():
 
 
 def test_survey_file_and_drive_log(tmp_path):
-    (tmp_path / "s.csv").write_text(f"md_ft,inc_deg,azi_deg\n0,0,0\n{_ft(300.0)!r},10,0\n{_ft(600.0)!r},30,45\n")
+    rows = f"0,0,0\n{_ft(300.0)!r},10,0\n{_ft(600.0)!r},30,45\n"
+    (tmp_path / "s.csv").write_text("md_ft,inc_deg,azi_deg\n" + rows)
     t = np.arange(0.0, 5.01, 0.5)
     rows = "\n".join(f"{a},{18.0 if a < 3 else 0.0},{95.49296585513721}" for a in t)
     (tmp_path / "d.csv").write_text("time_s,block_velocity_m_per_h,rpm\n" + rows + "\n")
