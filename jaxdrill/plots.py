@@ -101,6 +101,7 @@ def elements_figure(res, drive=None, title="elements", labels=None):
     for ax in fig.axes:  # the surface reference dashed, so the elements stand out
         ax.lines[n].set_linestyle("--")
         ax.lines[n].set_color("k")
+        ax.legend(fontsize=7, loc="best", ncol=min(n + 1, 6))
     return fig
 
 
