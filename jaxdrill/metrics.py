@@ -64,7 +64,7 @@ def smooth_stuck_fraction(w, threshold=0.1, width=0.02):
     return jnp.mean(jnp.tanh((threshold - jnp.abs(w)) / width) * 0.5 + 0.5)
 
 
-def period(ts, x, min_amplitude=1e-6):
+def period(ts, x, min_amplitude=1e-3):
     """Oscillation period [s]: mean interval between upward zero crossings of x − mean(x).
 
     Crossing times are linearly interpolated between samples. NaN when fewer than two crossings
