@@ -558,6 +558,10 @@ def load_scenario(path) -> Scenario:
 def parse_scenario(data: dict, base=".", path=None) -> Scenario:
     """Build a :class:`Scenario` from an already parsed TOML dict."""
     base = Path(base)
+    if "params" in data:  # the other format kept in datasets/scenarios (twodof_*.toml)
+        raise ScenarioError("params: this is a 2-DOF torsional scenario (twodof_*.toml), not a "
+                            "lumped string scenario; load it with "
+                            "jaxdrill.twodof.load_twodof_scenario")
     for k in data:
         if k not in _TOP:
             close = difflib.get_close_matches(k, _TOP, 1)

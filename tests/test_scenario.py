@@ -129,7 +129,9 @@ def test_hebron_scenario_equals_hand_built_model():
     assert sc.run.duration == 240.0
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in SCEN.glob("*.toml")))
+# twodof_*.toml are jaxdrill.twodof's format (tested there)
+@pytest.mark.parametrize("name", sorted(p.name for p in SCEN.glob("*.toml")
+                                        if not p.name.startswith("twodof_")))
 def test_bundled_scenarios_load(name):
     sc = load_scenario(SCEN / name)
     assert sc.model.n >= 1 and sc.run.duration > 0
@@ -167,6 +169,11 @@ def test_bad_input_names_field_and_fix(path, value, needles):
     msg = str(e.value)
     for n in needles:
         assert n in msg, msg
+
+
+def test_twodof_file_is_pointed_to_its_loader():
+    with pytest.raises(ScenarioError, match="load_twodof_scenario"):
+        load_scenario(SCEN / "twodof_002_benchmark.toml")
 
 
 def test_missing_fields():
