@@ -278,8 +278,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer N and shorter spans (< 5 min)")
     ap.add_argument("--json", type=Path, help="write the rows as JSON to this path")
+    ap.add_argument("--table", type=Path, help="print the markdown table of a JSON result")
     ap.add_argument("--memory-child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.table:
+        print_table(json.loads(args.table.read_text())["rows"])
+        return
     if args.memory_child:
         memory_child(int(args.memory_child[0]), float(args.memory_child[1]),
                      float(args.memory_child[2]))
@@ -373,18 +377,27 @@ def _write(path, rows, info, extra):
 
 
 def print_table(rows):
+    """Markdown table. Errors are relative to the reference over the span the baselines ran
+    (jaxdrill's over the same span): RMS of the time series, and the mean surface torque."""
+    rows = [{k: (np.nan if v is None else v) for k, v in r.items()} for r in rows]
     print("\n| N | sim s | jaxdrill s | compile s | LSODA s | RK45 1 ms s | vs LSODA | vs RK45 "
-          "| grad/fwd (rev) | jacfwd/fwd | err tq jd / LSODA / RK45 | err bit jd / LSODA / RK45 |")
-    print("|" + "---|" * 12)
+          "| grad/fwd (rev) | jacfwd/fwd | baseline span s | RMS err torque jd / LSODA / RK45 "
+          "| RMS err bit speed jd / LSODA / RK45 | mean-torque err jd / LSODA / RK45 |")
+    print("|" + "---|" * 14)
     for r in rows:
+        sp = "_over_baseline_span"
+        jd_ = {k: r.get(f"jaxdrill_{k}{sp}", r[f"jaxdrill_{k}"])
+               for k in ("err_torque", "err_bit_speed", "err_mean_torque")}
         print(f"| {r['n_elements']} | {r['simulated_s']:.0f} | {r['jaxdrill_s']:.3f} | "
               f"{r['compile_s']:.1f} | {r['lsoda_s']:.1f} | {r['rk45_fixed_1ms_s']:.1f} | "
               f"{r['lsoda_speedup']:.0f}x | {r['rk45_speedup']:.0f}x | "
               f"{r['grad_over_forward']:.2f} | {r['grad_forward_mode_over_forward']:.2f} | "
-              f"{r['jaxdrill_err_torque']:.1e} / {r['lsoda_err_torque']:.1e} / "
-              f"{r['rk45_err_torque']:.1e} | {r['jaxdrill_err_bit_speed']:.1e} / "
-              f"{r['lsoda_err_bit_speed']:.1e} / {r['rk45_err_bit_speed']:.1e} |")
-
+              f"{r['lsoda_timed_span_s']:.0f} | "
+              f"{jd_['err_torque']:.1e} / {r['lsoda_err_torque']:.1e} / "
+              f"{r['rk45_err_torque']:.1e} | {jd_['err_bit_speed']:.1e} / "
+              f"{r['lsoda_err_bit_speed']:.1e} / {r['rk45_err_bit_speed']:.1e} | "
+              f"{jd_['err_mean_torque']:.1e} / {r['lsoda_err_mean_torque']:.1e} / "
+              f"{r['rk45_err_mean_torque']:.1e} |")
 
 if __name__ == "__main__":
     main()
