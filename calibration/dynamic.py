@@ -127,9 +127,11 @@ def prepare(log: Log, windows, channels, *, spinup: float = 20.0, block_up: bool
     """Prepare windows of ``log`` for fitting ``channels`` (list of :class:`ChannelSpec`).
 
     ``block_up``: the log's ``block_position`` is a height (up positive), as rig block height
-    is; the drive's velocity is down positive. ``block_smooth`` [samples] is a moving average
-    of the block position before differentiation (for quantised block height; it blurs
-    accelerations, so 1 = none by default). Errors
+    is; the drive's velocity is down positive. A ``block_velocity`` channel [m/s, down
+    positive], when the log has one, is used instead of differentiating the height.
+    ``block_smooth`` [samples] is a moving average of the block position before
+    differentiation (for quantised block height; it blurs accelerations, so 1 = none by
+    default). Errors
     (:class:`ConfigError`, :class:`calibration.channels.ChannelError`) name the window and the
     channel.
     """
@@ -174,6 +176,9 @@ def prepare(log: Log, windows, channels, *, spinup: float = 20.0, block_up: bool
                          mode="edge")
             x = np.convolve(pad, np.ones(block_smooth) / block_smooth, mode="valid")
         v = np.gradient(x, t) * (-1.0 if block_up else 1.0)
+        if "block_velocity" in log:  # a logged block speed (down positive) beats d(height)/dt
+            vl, _ = _fill(t, log["block_velocity"][sel])
+            v = v if vl is None else vl
         # spin-up: from rest at simulation t = 0 to the first sample at t = spinup
         ts = t - t[0] + spinup
         if spinup > 0:
@@ -667,7 +672,8 @@ def synthetic_log(model: jd.Model, drive: jd.Drive, duration: float, *, dt: floa
                   block_height0: float = 30.0) -> Log:
     """A 'field' log made by the simulator: ``rate`` [Hz] samples of hookload, torque, top-drive
     speed, bit speed (``bit_rpm``), WOB, block height (up positive, from ``block_height0`` [m]),
-    bit and hole depth. ``noise``: channel -> standard deviation [SI] (white Gaussian);
+    block velocity (down positive), bit and hole depth. ``noise``: channel -> standard
+    deviation [SI] (white Gaussian);
     ``nulls`` random NaN samples and ``spikes`` outliers (±20 std) per noisy channel; ``gap``
     (t0, t1) [s] removes those samples altogether (a logging gap)."""
     ts = np.arange(0.0, duration + 1e-9, 1.0 / rate)
@@ -676,7 +682,8 @@ def synthetic_log(model: jd.Model, drive: jd.Drive, duration: float, *, dt: floa
     c = {k: np.asarray(v) for k, v in res.channels.items()}
     ch = {"hookload": c["hookload"], "torque": c["surface_torque"],
           "rotary_speed": c["top_drive_speed"], "bit_rpm": c["bit_speed"], "wob": c["wob"],
-          "block_position": block_height0 - c["block_position"], "bit_depth": c["bit_depth"],
+          "block_position": block_height0 - c["block_position"],
+          "block_velocity": c["block_velocity"], "bit_depth": c["bit_depth"],
           "hole_depth": c["hole_depth"]}
     rng = np.random.default_rng(seed)
     for name, sd in (noise or {}).items():
