@@ -129,7 +129,9 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         max_steps = int(math.ceil(t1 / dt)) + 16 if isinstance(solver, SemiImplicit) else 10**6
     kwargs = {}
     if progress:
-        kwargs["progress_meter"] = diffrax.TqdmProgressMeter()
+        # about 100 updates in all, so logs in CI stay short
+        kwargs["progress_meter"] = diffrax.TqdmProgressMeter(
+            refresh_steps=max(1, int(t1 / dt) // 100))
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), solver, t0=0.0, t1=t1, dt0=dt, y0=y0,
         args=(model, drive), saveat=diffrax.SaveAt(ts=ts, fn=surface_channels),

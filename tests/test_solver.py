@@ -1,0 +1,196 @@
+"""The semi-implicit solver against independent references: scipy on the same right-hand side,
+an event-based non-smooth stick-slip solution, finite differences for gradients."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+from scipy.integrate import solve_ivp
+
+import jaxdrill as jd
+from jaxdrill.examples import hebron_like, straight_well, uniform_string
+from jaxdrill.model import place, surface_channels, vector_field
+from jaxdrill.units import to_si as si
+
+
+def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_first_order():
+    """Hebron-like string (4 elements) lowered while rotating until it tags bottom and drills.
+    Reference: scipy Radau, rtol 1e-10, on ``jaxdrill.model.vector_field`` itself. The scheme is
+    first order (backward Euler in the dissipative forces): the error halves with dt."""
+    model, y0 = place(hebron_like(n_dp=2, v_reg=1e-2), hole_depth=2600.1)
+    drive = jd.drive_from_phases([jd.Phase("rih_rotate", 8.0, 0.05, si(60, "rpm"), ramp=3.0)])
+    flat0, unravel = ravel_pytree(y0)
+
+    def rhs(t, x):
+        return ravel_pytree(vector_field(t, unravel(x), (model, drive)))[0]
+
+    f, jac = jax.jit(rhs), jax.jit(jax.jacfwd(rhs, argnums=1))
+    ts = np.arange(0.0, 8.0001, 0.5)
+    sol = solve_ivp(lambda t, x: np.asarray(f(t, x)), (0.0, 8.0), np.asarray(flat0),
+                    method="Radau", t_eval=ts, rtol=1e-10, atol=1e-12,
+                    jac=lambda t, x: np.asarray(jac(t, x)))
+    assert sol.status == 0
+    ref = jax.vmap(lambda t, x: surface_channels(t, unravel(x), (model, drive)))(
+        jnp.asarray(ts), jnp.asarray(sol.y.T))
+    assert float(jnp.max(ref["wob"])) > 1e4  # the case really drills
+
+    errs = {}
+    for dt in (2e-3, 1e-3):
+        r = jd.simulate(model, drive, 8.0, dt=dt, y0=y0, ts=ts)
+        errs[dt] = {k: float(jnp.max(jnp.abs(r.channels[k] - ref[k])) / jnp.max(jnp.abs(ref[k])))
+                    for k in ("surface_torque", "hookload", "bit_speed", "wob")}
+    for k, e in errs[1e-3].items():
+        assert e < 5e-3, (k, e)
+        assert errs[2e-3][k] / e == pytest.approx(2.0, rel=0.25), k
+
+
+def _stick_slip_reference(k, c, m, g_along, fn, v_block, mu_s, mu_k, v_cs, u0, t_end):
+    """Event-based non-smooth solution of one mass on a spring dragged at constant speed with
+    Coulomb-Stribeck friction: stick while |F| <= μ_s F_n, slip until v = 0. Returns stick
+    intervals. (Set-valued friction, no regularisation.)"""
+    def slip(t, y):
+        u, v = y
+        fs = -k * u - c * (v - v_block) + g_along
+        mu = mu_k + (mu_s - mu_k) * np.exp(-abs(v) / v_cs)
+        return [v - v_block, (fs - mu * fn * np.sign(v)) / m]
+
+    def stopped(t, y):
+        return y[1]
+
+    stopped.terminal, stopped.direction = True, -1
+    t, u, sticks = 0.0, u0, []
+    while t < t_end:
+        u_break = (c * v_block + g_along - mu_s * fn) / k  # stuck: u decreases at v_block
+        tb = t + (u - u_break) / v_block
+        sticks.append((t, min(tb, t_end)))
+        if tb >= t_end:
+            break
+        s = solve_ivp(slip, (tb, t_end), [u_break, 1e-12], events=stopped, rtol=1e-11,
+                      atol=1e-13, max_step=0.01)
+        if s.status != 1:
+            break
+        t, u = s.t_events[0][0], s.y_events[0][0][0]
+        assert abs(-k * u + c * v_block + g_along) <= mu_s * fn  # sticks again
+    return sticks
+
+
+def test_stick_durations_converge_to_the_nonsmooth_reference_as_width_shrinks():
+    """Axial stick-slip of one element lowered at 2 cm/s (RIH without rotation) in a 60° hole.
+    As v_reg shrinks 1e-3 -> 1e-5 m/s, stick durations approach the event-based solution."""
+    inc, v_block, mu_s, mu_k, v_cs = np.radians(60.0), 0.02, 0.4, 0.25, 0.05
+    base = jd.build_model(uniform_string(1000.0, 1), straight_well(inc, 3000.0), mu_s_open=mu_s,
+                          mu_k_open=mu_k, v_stribeck=v_cs, c_bh_total=0.0, rayleigh_beta=1e-3)
+    base, y0 = place(base, hole_depth=2900.0)
+    w = float(base.weight[0])
+    t_end = 12.0
+    sticks = _stick_slip_reference(float(base.k_axial[0]), float(base.c_axial[0]),
+                                   float(base.mass[0]), w * np.cos(inc), w * np.sin(inc),
+                                   v_block, mu_s, mu_k, v_cs, float(y0.u[0]), t_end)
+    ref_stick = np.mean([b - a for a, b in sticks[1:-1]])
+    ref_period = np.mean(np.diff([a for a, _ in sticks[1:]]))
+    drive = jd.drive_from_phases([jd.Phase("rih", t_end, v_block, 0.0)])
+    ts = np.arange(0.0, t_end, 1e-3)
+    widths = jnp.array([1e-3, 1e-4, 1e-5])
+
+    def velocity(eps):
+        m = eqx.tree_at(lambda m: m.v_reg, base, eps)
+        return jd.simulate(m, drive, t_end, dt=1e-3, y0=y0, ts=ts).element_velocity[:, 0]
+
+    v = np.asarray(jax.vmap(velocity)(widths))
+    errs = []
+    for eps, vi in zip(np.asarray(widths), v):
+        stuck = (np.abs(vi) < 10 * eps).astype(int)
+        starts, ends = np.where(np.diff(stuck) == 1)[0], np.where(np.diff(stuck) == -1)[0]
+        durs = np.array([ts[ends[ends > a][0]] - ts[a] for a in starts if np.any(ends > a)])
+        errs.append(abs(np.mean(durs[: len(sticks) - 2]) - ref_stick) / ref_stick)
+        period = np.mean(np.diff(ts[starts]))
+    assert errs[0] > errs[1] > errs[2], errs
+    assert errs[-1] < 0.015, errs
+    assert period == pytest.approx(ref_period, rel=5e-3)
+
+
+# -- gradients ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def grad_case():
+    model, y0 = place(hebron_like(), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 25.0, si(27, "m_per_h"), si(120, "rpm"),
+                                           ramp=10.0)])
+    names = ("mu_k_open", "mu_s_open", "c_bh_tangential", "k_wob")
+    scale0 = jnp.ones(4)
+
+    def loss(scale, adjoint=None):
+        m = eqx.tree_at(lambda m: [getattr(m, n) for n in names], model,
+                        [getattr(model, n) * s for n, s in zip(names, scale)])
+        r = jd.simulate(m, drive, 25.0, y0=y0, save_every=0.5, adjoint=adjoint)
+        return (jnp.mean(r.surface_torque) / 1e4 + jnp.mean(r.hookload) / 1e6
+                + jnp.mean(r.wob) / 1e4 + jnp.mean(r.bit_speed))
+
+    return loss, scale0
+
+
+def _central_fd(f, x, h=1e-4):
+    f = jax.jit(f)
+    return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
+
+
+@pytest.mark.parametrize("mode", ["reverse", "forward"])
+def test_gradients_match_central_finite_differences(grad_case, mode):
+    """d loss / d (μ_k, μ_s, borehole torsional damping, k_WOB) against central differences
+    (h = 1e-4 on scale factors). Measured: relative error ~2e-6 for μ_k, damping and k_WOB;
+    ~1e-3 for μ_s, whose derivative is 350x smaller here (it acts only at break-away), so the
+    difference quotient's noise (the solver's discrete Newton iteration counts, ~1e-10 in the
+    loss) dominates: forward mode, reverse mode and a 1000x tighter Newton tolerance give the
+    same gradient to 1e-8."""
+    loss, x0 = grad_case
+    if mode == "reverse":
+        g = jax.jit(jax.grad(loss))(x0)
+    else:
+        g = jax.jit(jax.jacfwd(lambda s: loss(s, diffrax.ForwardMode())))(x0)
+    fd = _central_fd(loss, x0)
+    assert np.all(np.abs(fd) > 1e-6)  # every parameter matters in this case
+    g = np.asarray(g)
+    np.testing.assert_allclose(g[[0, 2, 3]], fd[[0, 2, 3]], rtol=2e-5)
+    np.testing.assert_allclose(g[1], fd[1], rtol=3e-3)
+
+
+# -- structure ------------------------------------------------------------------------------
+def _count_eqns(jaxpr):
+    """Equations in a jaxpr, including those of nested jaxprs (loops, conditionals, calls)."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += 1
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, (tuple, list)) else (p,):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None:
+                    n += _count_eqns(inner if hasattr(inner, "eqns") else inner.jaxpr)
+    return n
+
+
+def test_traced_program_does_not_grow_with_element_count():
+    """No Python loop over elements: the jaxpr of a simulation has the same number of equations
+    for N = 5 and N = 200 (so compile time does not grow with N)."""
+    drive = jd.drive_from_phases([jd.Phase("drill", 1.0, 0.01, 10.0)])
+
+    def count(n):
+        model, y0 = place(jd.build_model(uniform_string(2000.0, n), straight_well(0.5, 3000.0)))
+        jaxpr = jax.make_jaxpr(lambda m: jd.simulate(m, drive, 1.0, y0=y0).channels)(model)
+        return _count_eqns(jaxpr.jaxpr)
+
+    n5 = count(5)
+    assert n5 > 500  # the whole program is counted, not just its outer call
+    assert n5 == count(200)
+
+
+def test_failed_solve_says_why_and_throw_false_returns_the_code():
+    model, y0 = place(hebron_like(), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 5.0, 0.01, 12.0, ramp=1.0)])
+    starved = jd.SemiImplicit(max_iterations=1)
+    with pytest.raises(jd.SolveError, match="did not converge"):
+        jd.simulate(model, drive, 5.0, y0=y0, solver=starved)
+    r = jd.simulate(model, drive, 5.0, y0=y0, solver=starved, throw=False)
+    assert not bool(r.ok)
+    assert "reduce dt" in r.message
