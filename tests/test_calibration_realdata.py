@@ -1,0 +1,78 @@
+"""Real data (DSATS sample 1, 1 Hz): the loss gradient agrees with finite differences; the
+CLI config errors are clear. Assumed string and depth: datasets/calibration/."""
+
+import os
+
+import numpy as np
+import pytest
+
+from calibration import cli_calibrate as cli
+from calibration.params import ConfigError
+
+HERE = os.path.dirname(__file__)
+CFG = os.path.join(HERE, "..", "datasets", "calibration", "dsats_rotating.toml")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    cfg = cli.load_config(CFG)
+    cfg["window"] = [{"name": "short", "start_s": 44900, "end_s": 44930, "hole_depth_m": 560}]
+    cfg["fit"]["spinup_s"] = 10.0
+    prob, _, _ = cli.build_problem(cfg)
+    return prob
+
+
+def test_gradient_matches_finite_differences(problem):
+    ps = problem.pset
+    z = ps.to_free(np.array([1.5e5, 0.2, 0.5]))
+    v, g = problem.value_and_grad(z)
+    assert np.isfinite(v) and np.all(np.isfinite(g))
+    for i in range(ps.p):
+        h = 1e-4
+        e = np.zeros(ps.p)
+        e[i] = h
+        fd = (problem.loss(z + e) - problem.loss(z - e)) / (2 * h)
+        assert g[i] == pytest.approx(fd, rel=1e-3, abs=1e-6 * max(1.0, abs(v)))
+    # forward-mode Jacobian gives the same gradient (J^T r / n)
+    r = problem.residual(z)
+    J = problem.jacobian(z)
+    np.testing.assert_allclose(J.T @ r / problem.n_used, g, rtol=1e-6, atol=1e-9)
+
+
+def _cfg(tmp_path, text):
+    p = tmp_path / "c.toml"
+    p.write_text(text.replace("DATA", os.path.abspath(os.path.join(HERE, "..", "datasets"))))
+    return str(p)
+
+
+BASE = """scenario = "DATA/calibration/dsats_assumed_string.toml"
+[log]
+format = "dsats"
+path = "DATA/dsats_sample1/SampleData1.csv"
+bit_depth_m = 550
+[[window]]
+start_s = {t0}
+end_s = {t1}
+[[channel]]
+name = "{ch}"
+[fit]
+parameters = ["{par}"]
+"""
+
+
+@pytest.mark.parametrize("kw, err, match", [
+    (dict(t0=44900, t1=44930, ch="hookload", par="mu_k.bogus"), ConfigError,
+     "unknown parameter name 'mu_k.bogus'"),
+    (dict(t0=44900, t1=99999, ch="hookload", par="mu_k"), ConfigError, "outside the log"),
+    (dict(t0=44900, t1=44930, ch="bit_rpm", par="mu_k"), KeyError, "bit_rpm"),
+])
+def test_bad_config(tmp_path, kw, err, match):
+    cfg = cli.load_config(_cfg(tmp_path, BASE.format(**kw)))
+    with pytest.raises(err, match=match):
+        cli.build_problem(cfg)
+
+
+def test_cli_main_reports_error(tmp_path, capsys):
+    path = _cfg(tmp_path, BASE.format(t0=1, t1=2, ch="hookload", par="nope"))
+    assert cli.main([path, "--no-progress"]) == 2
+    assert "unknown parameter name" in capsys.readouterr().err
