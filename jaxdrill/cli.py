@@ -38,18 +38,25 @@ def _add_simulate(sub):
     p.set_defaults(_handler=_simulate)
 
 
-def _add_tnd(sub):
-    """Register ``tnd`` from ``calibration.cli_tnd`` if present; its absence is not an error."""
+def _add_calibration_command(sub, module_name):
+    """Register a command from ``calibration.<module_name>`` (``add_parser``/``run``) if present.
+
+    Dispatched lazily: ``jaxdrill/`` never depends on ``calibration/``; a missing or broken
+    calibration module must never break ``jaxdrill simulate``."""
     try:
-        if importlib.util.find_spec("calibration.cli_tnd") is None:
+        if importlib.util.find_spec(f"calibration.{module_name}") is None:
             return
-        from calibration import cli_tnd
-    except Exception:  # a broken optional module must never break `jaxdrill simulate`
+        mod = importlib.import_module(f"calibration.{module_name}")
+    except Exception:
         return
-    if not (hasattr(cli_tnd, "add_parser") and hasattr(cli_tnd, "run")):
+    if not (hasattr(mod, "add_parser") and hasattr(mod, "run")):
         return
-    p = cli_tnd.add_parser(sub)
-    p.set_defaults(_handler=lambda args: 0 if cli_tnd.run(args) is not None else 1)
+    p = mod.add_parser(sub)
+    p.set_defaults(_handler=lambda args: 0 if mod.run(args) is not None else 1)
+
+
+def _add_tnd(sub):
+    _add_calibration_command(sub, "cli_tnd")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
     _add_tnd(sub)
+    _add_calibration_command(sub, "cli_calibrate")
     return ap
 
 
@@ -166,6 +174,9 @@ def main(argv=None) -> int:
         return int(args._handler(args) or 0)
     except ScenarioError as e:
         print(f"jaxdrill: error in scenario: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:  # bad input caught by a library check (units, config, survey, ...)
+        print(f"jaxdrill: error: {e}", file=sys.stderr)
         return 2
 
 

@@ -411,13 +411,14 @@ def initial_state(model: Model, hole_depth=None, wob=0.0) -> State:
     if hole_depth is None:
         hole_depth = bit0
     k_wob, _ = model.rock(hole_depth)
-    if wob > 0:
-        d = wob / k_wob
-        s = bit0 - d
-    else:
-        s = jnp.asarray(hole_depth, float)
-        s = eqx.error_if(s, s < bit0 - 1e-9, "initial_state: hole_depth is above the bit; "
-                         "give hole_depth >= bit depth, or a wob > 0 for a bit on bottom")
+    hole_depth = jnp.asarray(hole_depth, float)
+    wob = jnp.asarray(wob, float)
+    hole_depth = eqx.error_if(
+        hole_depth, (wob <= 0) & (hole_depth < bit0 - 1e-9),
+        "initial_state: hole_depth is above the bit; give hole_depth >= bit depth, or a wob > 0 "
+        "for a bit on bottom")
+    # on bottom with a load: the rock surface sits one elastic penetration above the bit
+    s = jnp.where(wob > 0, bit0 - wob / k_wob, hole_depth)
     y = State(u=u, phi=jnp.zeros(model.n), v=jnp.zeros(model.n), w=jnp.zeros(model.n),
               s=jnp.asarray(s, float))
     return y, model_md_top
