@@ -36,11 +36,12 @@ from . import bit as bitlaw
 from .friction import contact_friction, smooth_relu
 from .string import KINDS, DrillString
 from .trajectory import Survey, tangent_at
+from .units import G0
 
 __all__ = ["State", "Model", "Well", "build_model", "initial_state", "vector_field",
            "surface_channels", "DAMPING_SHARES"]
 
-G = 9.81  # [m/s²] (seed 000)
+G = G0  # standard gravity [m/s²] (seed 000 rounds it to 9.81)
 RHO_STEEL = 7840.0  # [kg/m³]
 
 # Share of the total borehole damping by element kind (seed 000).
