@@ -113,7 +113,8 @@ class Formation:
         if transition < 0 or noise < 0:
             raise ValueError("formation: transition and noise must be >= 0")
         self.tops, self.ccs = tops, ccs
-        self.transition, self.noise, self.noise_step, self.seed = transition, noise, noise_step, seed
+        self.transition, self.noise = transition, noise
+        self.noise_step, self.seed = noise_step, seed
 
     def profile(self, md_min, md_max):
         """Knots (md [m], ccs [Pa]) covering [md_min, md_max]."""

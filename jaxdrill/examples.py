@@ -39,8 +39,8 @@ def hebron_well(td=2700.0) -> Well:
 def hebron_like(n_dp=3, element_length=None, **kw):
     """The seed 000 Hebron-like model (5 elements by default)."""
     kw.setdefault("ccs", si(20.0, "ksi"))
-    return build_model(hebron_string(n_dp, element_length), hebron_well(), element_length=element_length,
-                       **kw)
+    return build_model(hebron_string(n_dp, element_length), hebron_well(),
+                       element_length=element_length, **kw)
 
 
 def uniform_string(length, n_elements, od=si(5.0, "in"), id=si(4.276, "in"), bha=None,

@@ -2,7 +2,6 @@
 rotation (issue 4): same string, same build-hold well, same Coulomb friction."""
 
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 import jaxdrill as jd
