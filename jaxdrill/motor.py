@@ -1,0 +1,132 @@
+"""Positive-displacement mud motor (PDM) laws, from a datasheet (seed 000, "Mud-motor Integrated
+Drilling Simulator").
+
+Rotor speed relative to the stator: ω_r = C1 Q (1 + C2 T + C3 T²), T the torque the rotor
+transmits to everything below it (TOB plus the friction of the BHA below the motor);
+differential pressure ΔP = C4 T with C4 = ΔP_max / T_stall. C1 is the datasheet's revolutions per
+volume (0.28 rev/gal for the 6.75 in 7/8 5.0 stage of seed 000: 320 gpm -> 89.6 rpm). C2, C3 <= 0
+come from the performance chart (seed 000 ran with 0).
+
+Stall: the motor cannot deliver more than its stall torque; as T approaches T_stall the rotor
+stops and ΔP saturates at the stall pressure (the seal between cavities is lost, fluid bypasses).
+The speed factor (1 + C2 T + C3 T²) is multiplied by a smooth stall factor that falls from 1 to 0
+over ``stall_width`` [N m] (logistic) around T_stall, so the law is smooth for the solver and its
+gradients; :func:`stalled` flags it.
+
+Hydraulic and mechanical power: P_h = ΔP Q, P_m = T ω_r; their ratio is the motor's efficiency
+η = T C1 Q (1 + C2 T + C3 T²) / (C4 T Q) = C1 (1 + C2 T + C3 T²) / C4 (per radian, SI).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from .friction import smooth_relu
+from .units import to_si
+
+__all__ = ["MotorSpec", "rotor_speed", "differential_pressure", "stall_factor", "stalled",
+           "standpipe_pressure", "efficiency"]
+
+
+@dataclass(frozen=True)
+class MotorSpec:
+    """A PDM as a datasheet gives it (SI inside; use :meth:`from_datasheet` for field units).
+
+    Attributes:
+        c1: rotor angle per volume [rad/m³] (2π × rev/volume).
+        flow_min, flow_max: operating flow range [m³/s].
+        dp_max: maximum operating differential pressure (stall pressure) [Pa].
+        stall_torque: torque at ``dp_max`` [N m].
+        c2: [1/(N m)], c3: [1/(N m)²], performance-chart droop (<= 0).
+        stall_width: smoothing width of the stall transition [N m].
+    """
+
+    c1: float
+    flow_min: float
+    flow_max: float
+    dp_max: float
+    stall_torque: float
+    c2: float = 0.0
+    c3: float = 0.0
+    stall_width: float | None = None
+
+    def __post_init__(self):
+        if not self.c1 > 0:
+            raise ValueError("motor.rev_per_gal (c1) must be > 0")
+        if not (0 <= self.flow_min < self.flow_max):
+            raise ValueError("motor flow range: need 0 <= flow_min < flow_max")
+        if not self.dp_max > 0:
+            raise ValueError("motor.max_differential_pressure must be > 0")
+        if not self.stall_torque > 0:
+            raise ValueError("motor.stall_torque (torque at max differential pressure) must be "
+                             "> 0 [N m]")
+        if self.c2 > 0 or self.c3 > 0:
+            raise ValueError("motor c2, c3 must be <= 0 (speed falls as torque rises)")
+        if self.stall_width is not None and not self.stall_width > 0:
+            raise ValueError("motor.stall_width must be > 0 [N m]")
+        if self.stall_width is None:
+            object.__setattr__(self, "stall_width", 0.02 * self.stall_torque)
+
+    @classmethod
+    def from_datasheet(cls, rev_per_gal, flow_range_gpm, max_dp_psi, stall_torque_ft_lbf,
+                       c2_per_N_m=0.0, c3_per_N_m2=0.0, **kw) -> MotorSpec:
+        """Field-unit datasheet values (rev/gal, gpm, psi, ft·lbf). C2 [1/(N m)] and C3
+        [1/(N m)²] are the relative droop of the speed curve, as in the bracket of the law."""
+        gal = to_si(1.0, "gpm") * 60.0  # [m³]
+        return cls(c1=2 * math.pi * rev_per_gal / gal,
+                   flow_min=to_si(flow_range_gpm[0], "gpm"),
+                   flow_max=to_si(flow_range_gpm[1], "gpm"),
+                   dp_max=to_si(max_dp_psi, "psi"),
+                   stall_torque=to_si(stall_torque_ft_lbf, "ft_lbf"),
+                   c2=c2_per_N_m, c3=c3_per_N_m2, **kw)
+
+    @property
+    def c4(self) -> float:
+        """ΔP per torque [Pa/(N m) = 1/m³]."""
+        return self.dp_max / self.stall_torque
+
+    def check_flow(self, q):
+        """Raise if a scheduled flow rate [m³/s] is outside the datasheet range (0 = pumps off
+        is allowed)."""
+        q = float(q)
+        if q != 0.0 and not (self.flow_min <= q <= self.flow_max):
+            raise ValueError(f"motor flow rate {q:.4g} m³/s is outside the datasheet range "
+                             f"{self.flow_min:.4g}..{self.flow_max:.4g} m³/s; change the pump "
+                             "schedule or the motor")
+
+
+def stall_factor(torque, stall_torque, width):
+    """1 well below stall, 0 beyond it: a logistic step of e-folding ``width`` [N m]."""
+    return jax.nn.sigmoid((stall_torque - torque) / width)
+
+
+def rotor_speed(flow, torque, spec: MotorSpec):
+    """Rotor speed relative to the stator [rad/s] at flow [m³/s] and torque [N m]."""
+    droop = 1.0 + spec.c2 * torque + spec.c3 * torque**2
+    return (spec.c1 * flow * jnp.maximum(droop, 0.0)
+            * stall_factor(torque, spec.stall_torque, spec.stall_width))
+
+
+def differential_pressure(flow_on, torque, spec: MotorSpec):
+    """ΔP [Pa] = C4 T, saturating at the stall pressure; ``flow_on`` in 0..1 (pumps off: 0)."""
+    t = jnp.minimum(smooth_relu(torque, spec.stall_width * 1e-3), spec.stall_torque)
+    return flow_on * spec.c4 * t
+
+
+def stalled(torque, spec: MotorSpec):
+    """True where the motor is stalled (rotor speed factor below 1 %)."""
+    return stall_factor(torque, spec.stall_torque, spec.stall_width) < 0.01
+
+
+def standpipe_pressure(flow, dp_motor, k_offbottom):
+    """SPP [Pa] = k Q² (off-bottom losses, ``k_offbottom`` [Pa s²/m⁶]) + motor ΔP."""
+    return k_offbottom * flow**2 + dp_motor
+
+
+def efficiency(torque, spec: MotorSpec):
+    """Mechanical over hydraulic power, T ω_r / (ΔP Q), below stall."""
+    return spec.c1 * (1.0 + spec.c2 * torque + spec.c3 * torque**2) / spec.c4
