@@ -1,5 +1,6 @@
 """Smoothed Karnopp vs the event-based scipy Karnopp reference (seed 004, Cgl, 5 rad/s, 60 s):
-error of the bit speed as the width ε and the step dt shrink. python experiments/twodof/convergence.py
+error of the bit speed as the width ε and the step dt shrink.
+Run: python experiments/twodof/convergence.py
 """
 
 import os
