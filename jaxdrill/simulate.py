@@ -28,6 +28,9 @@ CHANNEL_UNITS = {
     "bit_speed": "rad_per_s", "bit_velocity": "m_per_s", "rop": "m_per_s",
     "element_velocity": "m_per_s", "element_speed": "rad_per_s", "element_tension": "N",
     "element_torque": "N_m", "element_md": "m",
+    # with surface control (jaxdrill.control)
+    "top_drive_torque": "N_m", "top_drive_speed_setpoint": "rad_per_s",
+    "top_drive_integral": "N_m", "wob_estimate": "N",
 }
 
 _MESSAGES = {
@@ -99,7 +102,7 @@ class Result(eqx.Module):
 def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_every=0.1,
              ts=None, y0: State | None = None, hole_depth=None, wob0=0.0, solver=None,
              adjoint=None, throw: bool = True, max_steps: int | None = None,
-             progress: bool = False) -> Result:
+             progress: bool = False, control=None) -> Result:
     """Simulate ``model`` under ``drive`` from t = 0 to ``t1`` [s].
 
     Starts from static equilibrium (:func:`jaxdrill.model.place`) unless ``y0`` is given (then
@@ -109,6 +112,11 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     ``adjoint`` defaults to ``RecursiveCheckpointAdjoint``; ``diffrax.ForwardMode()`` is the
     fast choice with ``jax.jacfwd`` for a few parameters. ``throw=False`` returns the failure in
     ``Result.result`` instead of raising (for vmapped sweeps).
+
+    ``control`` (:class:`jaxdrill.control.Control`, default None: prescribed top-drive speed and
+    block velocity) adds a dynamic top drive with a speed controller and/or an autodriller;
+    ``drive`` then gives their set-points. ``y0`` may be a string ``State`` or a
+    ``jaxdrill.control.ControlledState``. Needs the SemiImplicit solver.
     """
     if not t1 > 0:
         raise ValueError("t1 must be > 0 [s]")
@@ -116,6 +124,15 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         raise ValueError("dt must be > 0 [s]")
     if y0 is None:
         model, y0 = place(model, hole_depth, wob0)
+    term, channels_fn, args = vector_field, surface_channels, (model, drive)
+    if control is not None:
+        from .control import controlled_channels, controlled_vector_field, wrap_initial_state
+
+        if solver is not None and not isinstance(solver, SemiImplicit):
+            raise ValueError("simulate: surface control needs the SemiImplicit solver")
+        y0 = wrap_initial_state(model, drive, control, y0)
+        term, channels_fn = controlled_vector_field, controlled_channels
+        args = (model, drive, control)
     if ts is None:
         n_out = int(math.floor(t1 / save_every + 1e-9)) + 1
         ts = jnp.linspace(0.0, save_every * (n_out - 1), n_out)
@@ -133,8 +150,8 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         kwargs["progress_meter"] = diffrax.TqdmProgressMeter(
             refresh_steps=max(1, int(t1 / dt) // 100))
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), solver, t0=0.0, t1=t1, dt0=dt, y0=y0,
-        args=(model, drive), saveat=diffrax.SaveAt(ts=ts, fn=surface_channels),
+        diffrax.ODETerm(term), solver, t0=0.0, t1=t1, dt0=dt, y0=y0,
+        args=args, saveat=diffrax.SaveAt(ts=ts, fn=channels_fn),
         stepsize_controller=controller, max_steps=max_steps, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         **kwargs,

@@ -235,8 +235,10 @@ def contact_forces_one(model, geo, fn, v, w, i):
 class SemiImplicit(diffrax.AbstractSolver):
     """diffrax solver for :mod:`jaxdrill.model`: see the module docstring.
 
-    Use with ``diffrax.ConstantStepSize`` (or ``StepTo``) and ``args = (model, drive)``; the
-    term is the model's ``vector_field`` (used only for dense output of other solvers).
+    Use with ``diffrax.ConstantStepSize`` (or ``StepTo``) and ``args = (model, drive)``, or
+    ``(model, drive, control)`` with surface control (:mod:`jaxdrill.control`: the top drive
+    is then row 0 of the Newton system); the term is the model's ``vector_field`` (used only
+    for dense output of other solvers).
     """
 
     max_iterations: int = eqx.field(static=True, default=20)
@@ -254,9 +256,15 @@ class SemiImplicit(diffrax.AbstractSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del solver_state, made_jump
-        model, drive = args
-        y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations,
-                                     self.rtol, self.atol)
+        if len(args) == 3:  # (model, drive, control): surface control (jaxdrill.control)
+            from .control import controlled_step
+
+            y1, err = controlled_step(*args, t0, t1, y0, self.max_iterations, self.rtol,
+                                      self.atol)
+        else:
+            model, drive = args
+            y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations,
+                                         self.rtol, self.atol)
         result = diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
                                        diffrax.RESULTS.nonlinear_max_steps_reached)
         return y1, None, dict(y0=y0, y1=y1), None, result

@@ -1,0 +1,608 @@
+"""Surface control: a dynamic top drive with a speed controller, stick-slip mitigation, and an
+autodriller for the drawworks (issue 7; seed 000 "Under Development").
+
+Top drive (:class:`TopDrive`). The top drive becomes element 0 of the torsional chain, with
+inertia J_td, joined to string element 1 by spring 1. Its angle is kept relative to the
+set-point angle θ_set(t) = ∫ ω_set dt of ``drive.rotary_speed`` (exact integral), so the state is
+the angle deviation δ = θ_td − θ_set (small) and the speed ω_td; the string's twist φ is then
+relative to θ_set as well (a known function of time, so twist stays small). The motor torque is
+
+    e     = ω_set − ω_td − g_q (Q₁ − Q_f)                 (speed error, with torque feedback)
+    T_raw = K_p e + I,    İ = K_i e − (T_raw − T_m)/T_t   (PI, back-calculation anti-windup)
+    T_m   = sat(T_raw)                                    (smooth torque limit ±T_lim, width w)
+    J_td ω̇_td = T_m − Q₁ − c_td ω_td
+
+with Q₁ the torque of spring 1 (elastic + structural damping) and Q_f a first-order low-pass
+of Q₁ (time constant τ_f). Without saturation and torque feedback I = −K_i δ (the integral of the
+speed error is minus the angle deviation); the integral is nevertheless its own state because
+anti-windup must stop it growing while the drive is stalled at the torque limit, so that the top
+drive recovers without over-speeding to "catch up" the lost revolutions.
+
+Where it is integrated. The top-drive speed is an extra unknown of the semi-implicit system of
+``jaxdrill.solver`` (row 0 of the block-tridiagonal Newton system: the chain grows by one block),
+with the controller torque in the residual at the new velocities (backward Euler for the
+proportional and integral terms, the spring at the midpoint). Stiff speed controllers
+(K_p / J_td ≫ 1/dt) therefore stay stable at dt = 5 ms. The anti-windup term and the filter Q_f
+are lagged by one step (explicit; stable for T_t, τ_f ≫ dt, checked in ``TopDrive``).
+
+Stick-slip mitigation (tuning rules, :func:`soft_torque` and :func:`z_torque`). Seen from the
+string, a top drive with inertia J and PI gains has the mechanical impedance
+Z(s) = −Q₁/ω = (J s + C(s)) / (1 + g_q C(s) H(s)), C = K_p + K_i/s, H = τ_f s/(1 + τ_f s); a
+torsional wave reaching it is reflected with R = (Z − ζ)/(Z + ζ), ζ = I_p sqrt(G ρ) the pipe's
+characteristic impedance (:func:`reflection_coefficient`). A stiff speed controller (|Z| ≫ ζ)
+reflects waves fully (R → 1) and feeds stick-slip.
+
+- SoftTorque/SoftSpeed style (after Kyllingstad & Nessjøen 2009, SPE/IADC 119660): a "soft" PI
+  whose integral term (a torsional spring K_i) resonates with the top-drive inertia at the
+  string's first torsional mode ω₀, K_i = J ω₀², so Z(iω₀) = K_p, and K_p = ζ makes R(iω₀) = 0:
+  the top drive is a tuned damper absorbing the stick-slip mode.
+- Z-Torque style (after Dwars et al. 2015, SPE/IADC 173045): a stiff inner speed loop plus torque
+  feedback g_q = 1/ζ on the high-passed string torque: above 1/τ_f and within the inner loop's
+  bandwidth Z → ζ, so downgoing waves are absorbed over a broad band, while the mean speed still
+  follows the set-point (the low-passed torque is not fed back).
+Both set the gains from string properties; any gain can also be set by hand (the fields of
+:class:`TopDrive`), and all gains are differentiable parameters (``jax.grad`` through
+``simulate``).
+
+Autodriller (:class:`Autodriller`). The block velocity becomes a state, updated after each step
+(explicit: autodrillers are slow loops, seconds; the block moves at constant velocity within a
+step so the string's u stays relative to the actual block). Modes, each a PI loop in incremental
+(velocity) form, weighted by a piecewise-constant mode schedule:
+
+    ROP:    v̇_b = (v_set − v_b)/τ_rop                 (follows ``drive.block_velocity``)
+    WOB:    Δv_b = K_p,w Δe_w + K_i,w e_w Δt,  e_w = WOB_set − (HL_off − HL)
+    torque: Δv_b = K_p,q Δe_q + K_i,q e_q Δt,  e_q = TQ_set − Q_surface
+    ΔP:     needs the mud motor (issue 3): not available yet (clear error if requested).
+
+then v_b is limited smoothly to [v_min, v_max]. The incremental form makes switching bumpless:
+a switch changes the rate of change of v_b, never v_b itself, and the limits give anti-windup for
+free. Every mode's error is tracked every step (also when inactive), so the proportional term
+does not kick at a switch. The surface WOB estimate uses the off-bottom hookload HL_off given by
+the driller (default: the static hanging hookload, :func:`off_bottom_hookload`).
+
+Use: ``simulate(model, drive, t1, control=Control(top_drive=TopDrive(...),
+autodriller=Autodriller(...)))``; either part may be None (prescribed speed / block velocity,
+the core simulator's default). Extra channels: top_drive_torque (motor torque),
+top_drive_speed_setpoint, top_drive_integral, wob_estimate; top_drive_speed is the actual speed.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .drive import Schedule
+from .friction import smooth_relu
+from .model import (
+    State,
+    bit_forces,
+    contact_forces,
+    cut_rate,
+    geometry,
+    node_from_springs,
+    normal_force,
+    spring_damping,
+    spring_elastic,
+    stiffness_matrices,
+)
+
+__all__ = ["TopDrive", "Autodriller", "Control", "SurfaceState", "ControlledState",
+           "MODES", "pipe_impedance", "first_torsional_mode", "plain_pi", "soft_torque",
+           "z_torque", "top_drive_impedance", "reflection_coefficient", "off_bottom_hookload",
+           "controlled_step", "controlled_channels", "initial_surface_state"]
+
+MODES = ("rop", "wob", "torque", "dp")
+
+
+def _f(x):
+    return jnp.asarray(x, dtype=float)
+
+
+def saturate(x, limit, width):
+    """x limited to ±limit, rounded over ``width`` (exact well inside the limits)."""
+    return x - smooth_relu(x - limit, width) + smooth_relu(-x - limit, width)
+
+
+class TopDrive(eqx.Module):
+    """Dynamic top drive with a PI speed controller, torque limit and optional torque feedback.
+
+    SI units: ``inertia`` J_td [kg m²] (referred to the main shaft, motor and gearbox included),
+    ``kp`` [N m s/rad], ``ki`` [N m/rad], ``torque_limit`` T_lim [N m] with saturation
+    ``limit_width`` [N m], ``torque_gain`` g_q [rad/(N m s)] (0: plain PI; 1/ζ: Z-Torque),
+    ``torque_filter`` τ_f [s], ``antiwindup_time`` T_t [s], ``damping`` c_td [N m s/rad].
+    """
+
+    inertia: jnp.ndarray = eqx.field(converter=_f, default=1000.0)
+    kp: jnp.ndarray = eqx.field(converter=_f, default=2.0e4)
+    ki: jnp.ndarray = eqx.field(converter=_f, default=1.0e5)
+    torque_limit: jnp.ndarray = eqx.field(converter=_f, default=1.0e5)
+    limit_width: jnp.ndarray = eqx.field(converter=_f, default=100.0)
+    torque_gain: jnp.ndarray = eqx.field(converter=_f, default=0.0)
+    torque_filter: jnp.ndarray = eqx.field(converter=_f, default=5.0)
+    antiwindup_time: jnp.ndarray = eqx.field(converter=_f, default=0.2)
+    damping: jnp.ndarray = eqx.field(converter=_f, default=0.0)
+
+    def motor_torque(self, w_set, w_td, q1, q_f, integral0, excess0, h):
+        """(T_m, T_raw, I₁) at the end of a step of size h (backward Euler in e)."""
+        e = w_set - w_td - self.torque_gain * (q1 - q_f)
+        integral = integral0 + h * (self.ki * e - excess0 / self.antiwindup_time)
+        raw = self.kp * e + integral
+        return saturate(raw, self.torque_limit, self.limit_width), raw, integral
+
+
+def _const(x):
+    if isinstance(x, Schedule):
+        return x
+    return Schedule(np.zeros(1), np.full(1, float(x)))
+
+
+class Autodriller(eqx.Module):
+    """Drawworks autodriller (see the module docstring). ``modes``: sequence of
+    (start time [s], mode name in ``MODES``), piecewise constant from each start (the first
+    mode also holds before its start). Set-points are floats or :class:`~jaxdrill.Schedule`
+    (``wob_set`` [N], ``torque_set`` [N m]); gains ``kp_wob`` [(m/s)/N], ``ki_wob``
+    [(m/s²)/N], ``kp_torque`` [(m/s)/(N m)], ``ki_torque`` [(m/s²)/(N m)]; ``rop_time`` τ_rop
+    [s]; limits ``v_min``, ``v_max`` [m/s] rounded over ``v_width``; ``hookload_off_bottom``
+    [N] (None: :func:`off_bottom_hookload` of the model at the start)."""
+
+    mode_t: jnp.ndarray
+    mode_w: jnp.ndarray  # (K, 4) one-hot weights of MODES
+    wob_set: Schedule
+    torque_set: Schedule
+    dp_set: Schedule
+    kp_wob: jnp.ndarray
+    ki_wob: jnp.ndarray
+    kp_torque: jnp.ndarray
+    ki_torque: jnp.ndarray
+    rop_time: jnp.ndarray
+    v_min: jnp.ndarray
+    v_max: jnp.ndarray
+    v_width: jnp.ndarray
+    hookload_off_bottom: jnp.ndarray | None
+
+    def __init__(self, modes=((0.0, "rop"),), *, wob_set=0.0, torque_set=0.0, dp_set=0.0,
+                 kp_wob=5e-6, ki_wob=2e-6, kp_torque=5e-5, ki_torque=2e-5, rop_time=1.0,
+                 v_min=0.0, v_max=0.02, v_width=1e-5, hookload_off_bottom=None):
+        modes = list(modes)
+        if not modes:
+            raise ValueError("autodriller: give at least one (start time, mode)")
+        ts = [float(t) for t, _ in modes]
+        if any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ValueError("autodriller: mode start times must be strictly increasing")
+        w = np.zeros((len(modes), len(MODES)))
+        for i, (_, name) in enumerate(modes):
+            if name not in MODES:
+                raise ValueError(f"autodriller: mode must be one of {MODES}, got {name!r}")
+            if name == "dp":
+                raise NotImplementedError(
+                    "autodriller: differential-pressure (ΔP) control needs the mud motor, which "
+                    "jaxdrill does not model yet (issue 3); the mode interface is in place "
+                    "(dp_set, MODES) so a motor ΔP channel can be plugged in later")
+            w[i, MODES.index(name)] = 1.0
+        self.mode_t, self.mode_w = _f(ts), _f(w)
+        self.wob_set, self.torque_set, self.dp_set = (_const(wob_set), _const(torque_set),
+                                                      _const(dp_set))
+        self.kp_wob, self.ki_wob = _f(kp_wob), _f(ki_wob)
+        self.kp_torque, self.ki_torque = _f(kp_torque), _f(ki_torque)
+        self.rop_time, self.v_min, self.v_max, self.v_width = (_f(rop_time), _f(v_min),
+                                                               _f(v_max), _f(v_width))
+        self.hookload_off_bottom = (None if hookload_off_bottom is None
+                                    else _f(hookload_off_bottom))
+
+    def weights(self, t):
+        k = jnp.clip(jnp.searchsorted(self.mode_t, t, side="right") - 1, 0,
+                     self.mode_t.size - 1)
+        return self.mode_w[k]
+
+    def update(self, t1, h, v0, v_rop_set, e_w0, e_q0, e_w1, e_q1):
+        """Block velocity at the end of a step (incremental PI, bumpless, smooth limits)."""
+        w = self.weights(t1)
+        dv_rop = (v_rop_set - v0) * (-jnp.expm1(-h / self.rop_time))
+        dv_wob = self.kp_wob * (e_w1 - e_w0) + self.ki_wob * h * e_w1
+        dv_tq = self.kp_torque * (e_q1 - e_q0) + self.ki_torque * h * e_q1
+        v = v0 + w[0] * dv_rop + w[1] * dv_wob + w[2] * dv_tq
+        return saturate(v - 0.5 * (self.v_min + self.v_max), 0.5 * (self.v_max - self.v_min),
+                        self.v_width) + 0.5 * (self.v_min + self.v_max)
+
+
+class Control(eqx.Module):
+    """Surface control: ``top_drive`` (None: prescribed speed) and ``autodriller`` (None:
+    prescribed block velocity)."""
+
+    top_drive: TopDrive | None = None
+    autodriller: Autodriller | None = None
+
+
+class SurfaceState(NamedTuple):
+    td_angle: jnp.ndarray  # δ = θ_td − θ_set [rad]
+    td_speed: jnp.ndarray  # ω_td [rad/s]
+    td_integral: jnp.ndarray  # I [N m]
+    td_excess: jnp.ndarray  # T_raw − T_m of the last step [N m]
+    td_torque_filtered: jnp.ndarray  # Q_f [N m]
+    td_torque: jnp.ndarray  # T_m [N m] (output)
+    block_position: jnp.ndarray  # block travel since t = 0 [m, down positive]
+    block_velocity: jnp.ndarray  # [m/s]
+    wob_error: jnp.ndarray  # autodriller WOB error of the last step [N]
+    torque_error: jnp.ndarray  # autodriller torque error of the last step [N m]
+    hookload_off_bottom: jnp.ndarray  # [N] (constant)
+
+
+class ControlledState(NamedTuple):
+    string: State
+    surface: SurfaceState
+
+
+# -- tuning rules -----------------------------------------------------------------------------
+def pipe_impedance(model=None, *, od=None, id=None, G=79.3e9, rho=7840.0):
+    """Characteristic torsional impedance ζ = I_p sqrt(G ρ) = sqrt(GJ · J') [N m s/rad], of the
+    pipe at the top of ``model`` (from element 1's torsional stiffness and inertia), or of a
+    tube of ``od``/``id`` [m]."""
+    if model is not None:
+        gj = float(model.k_torsion[0]) * 0.5 * float(model.length[0])
+        jp = float(model.inertia[0]) / float(model.length[0])
+        return float(np.sqrt(gj * jp))
+    ip = np.pi / 32.0 * (od**4 - id**4)
+    return float(ip * np.sqrt(G * rho))
+
+
+def first_torsional_mode(model) -> float:
+    """First torsional natural frequency [rad/s] of the lumped string, top clamped (the
+    stick-slip frequency of a stiffly controlled string)."""
+    _, _, jm, kt = stiffness_matrices(model)
+    d = 1.0 / np.sqrt(np.diag(jm))
+    return float(np.sqrt(np.min(np.linalg.eigvalsh(d[:, None] * kt * d[None, :]))))
+
+
+def plain_pi(inertia=1000.0, bandwidth=5.0, damping_ratio=1.0, **kw) -> TopDrive:
+    """A stiff rig speed controller: closed-loop natural frequency ``bandwidth`` [rad/s] and
+    damping ratio for the top drive alone (K_i = J ω_n², K_p = 2 ζ_c J ω_n)."""
+    return TopDrive(inertia=inertia, kp=2 * damping_ratio * inertia * bandwidth,
+                    ki=inertia * bandwidth**2, **kw)
+
+
+def soft_torque(model, inertia=1000.0, omega0=None, zeta=None, **kw) -> TopDrive:
+    """SoftTorque/SoftSpeed-style tuned damper: K_i = J ω₀², K_p = ζ (so R(iω₀) = 0)."""
+    omega0 = first_torsional_mode(model) if omega0 is None else omega0
+    zeta = pipe_impedance(model) if zeta is None else zeta
+    return TopDrive(inertia=inertia, kp=zeta, ki=inertia * omega0**2, **kw)
+
+
+def z_torque(model, inertia=1000.0, bandwidth=None, omega0=None, zeta=None, **kw) -> TopDrive:
+    """Z-Torque-style impedance matching: a stiff inner speed loop (closed-loop bandwidth
+    default 20 ω₀, critically damped) with torque feedback g_q = 1/ζ, high-passed with
+    τ_f = 10/ω₀ (so the mean speed still follows the set-point)."""
+    omega0 = first_torsional_mode(model) if omega0 is None else omega0
+    zeta = pipe_impedance(model) if zeta is None else zeta
+    bw = 20.0 * omega0 if bandwidth is None else bandwidth
+    kw.setdefault("torque_filter", 10.0 / omega0)
+    return TopDrive(inertia=inertia, kp=2 * inertia * bw, ki=inertia * bw**2,
+                    torque_gain=1.0 / zeta, **kw)
+
+
+def top_drive_impedance(td: TopDrive, omega):
+    """Z(iω) = −Q₁/ω_td of the linear controlled top drive (no saturation), complex."""
+    s = 1j * np.asarray(omega, float)
+    c = float(td.kp) + float(td.ki) / s
+    hp = float(td.torque_filter) * s / (1.0 + float(td.torque_filter) * s)
+    return (float(td.inertia) * s + float(td.damping) + c) / (1.0 + float(td.torque_gain) * c * hp)
+
+
+def reflection_coefficient(td: TopDrive, omega, zeta):
+    """R(iω) = (Z − ζ)/(Z + ζ) of a torque wave at the top drive (lumped impedance)."""
+    z = top_drive_impedance(td, omega)
+    return (z - zeta) / (z + zeta)
+
+
+def off_bottom_hookload(model):
+    """Static off-bottom hookload [N] (tension at the top plus the block weight)."""
+    cos_inc = geometry(model, 0.0, jnp.zeros(model.n)).cos_inc
+    return jnp.sum(model.weight * cos_inc) + model.block_weight
+
+
+def initial_surface_state(model, drive, control: Control, y0: State):
+    """Surface state consistent with the string state y0 (at rest, t = 0)."""
+    z = jnp.zeros(())
+    ad = control.autodriller
+    hl_off = off_bottom_hookload(model)
+    if ad is not None and ad.hookload_off_bottom is not None:
+        hl_off = ad.hookload_off_bottom
+    hl, tq = _surface_loads(model, y0, z, drive.block_velocity(0.0), z, drive.rotary_speed(0.0))
+    wob_set = ad.wob_set(0.0) if ad is not None else 0.0
+    tq_set = ad.torque_set(0.0) if ad is not None else 0.0
+    return SurfaceState(
+        td_angle=z, td_speed=z + drive.rotary_speed(0.0), td_integral=z, td_excess=z,
+        td_torque_filtered=tq, td_torque=tq, block_position=z,
+        block_velocity=z + drive.block_velocity(0.0),
+        wob_error=z + wob_set - (hl_off - hl), torque_error=z + tq_set - tq,
+        hookload_off_bottom=z + hl_off)
+
+
+def _surface_loads(model, y: State, delta, v_blk, _unused, w_td):
+    """(hookload [N], surface torque Q₁ [N m]) of a string state; φ relative to θ_set,
+    top-drive angle deviation δ."""
+    t_el, q_el = spring_elastic(model, y.u, y.phi)
+    t_d, q_d = spring_damping(model, y.v, y.w, v_blk, w_td)
+    q1 = q_el[0] + model.k_torsion[0] * delta + q_d[0]
+    return t_el[0] + t_d[0] + model.block_weight, q1
+
+
+# -- the semi-implicit step with the top drive as element 0 -----------------------------------
+def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledState):
+    from .solver import contact_forces_one
+
+    ys, sf = y0
+    td = control.top_drive
+    ad = control.autodriller
+    h = t1 - t0
+    # block: constant velocity over the step (autodriller) or the prescribed schedule
+    if ad is None:
+        b0, b1 = drive.block_displacement(t0), drive.block_displacement(t1)
+        bm = drive.block_displacement(0.5 * (t0 + t1))
+        v_blk1 = drive.block_velocity(t1)
+    else:
+        b0 = sf.block_position
+        b1 = b0 + h * sf.block_velocity
+        bm = 0.5 * (b0 + b1)
+        v_blk1 = sf.block_velocity
+    db = b1 - b0
+    a0, a1 = drive.rotation(t0), drive.rotation(t1)
+    da = a1 - a0
+    w_set1 = drive.rotary_speed(t1)
+    m, jz = model.mass, model.inertia
+    kt0, ct0 = model.k_torsion[0], model.c_torsion[0]
+
+    def mid(x):
+        u = ys.u + 0.25 * h * (ys.v + x[:, 0]) - 0.5 * db
+        phi = ys.phi + 0.25 * h * (ys.w + x[:, 1]) - 0.5 * da
+        return u, phi
+
+    if td is None:
+        def delta_mid(w_td):
+            return 0.0 * w_td
+
+        def w_top(w_td):
+            return w_set1 + 0.0 * w_td
+    else:
+        def delta_mid(w_td):
+            return sf.td_angle + 0.25 * h * (sf.td_speed + w_td) - 0.5 * da
+
+        def w_top(w_td):
+            return w_td
+
+    x0s = jnp.stack([ys.v, ys.w], axis=-1)
+    u_p, phi_p = mid(x0s)
+    geo = geometry(model, bm, u_p)
+    t_el_p, _ = spring_elastic(model, u_p, phi_p)
+    xb_p = model.bit_depth(bm, u_p)
+    _, _, d_p, k_wob_p = bit_forces(model, ys.s, xb_p, ys.v[-1], ys.w[-1])
+    fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
+    gravity = model.weight * geo.cos_inc
+
+    def bit(vb, wb):
+        ub = ys.u[-1] + 0.25 * h * (ys.v[-1] + vb) - 0.5 * db
+        xb = model.md_top0 + bm + model.string_length + ub
+        wob, tob, _, _ = bit_forces(model, ys.s, xb, vb, wb)
+        return -wob, -tob
+
+    def q1_of(w_td, w1, phi1):
+        """Torque of spring 1 at the midpoint / new velocities."""
+        return kt0 * (delta_mid(w_td) - phi1) + ct0 * (w_top(w_td) - w1)
+
+    def top_residual(w_td, w1, phi1):
+        if td is None:
+            return w_td - w_set1
+        q1 = q1_of(w_td, w1, phi1)
+        tm, _, _ = td.motor_torque(w_set1, w_td, q1, sf.td_torque_filtered, sf.td_integral,
+                                   sf.td_excess, h)
+        return td.inertia * (w_td - sf.td_speed) - h * (tm - q1 - td.damping * w_td)
+
+    def residual(xx):
+        x = xx[1:]
+        w_td = xx[0, 1]
+        u, phi = mid(x)
+        v, w = x[:, 0], x[:, 1]
+        t_el, q_el = spring_elastic(model, u, phi)
+        q_el = q_el.at[0].add(kt0 * delta_mid(w_td))
+        t_d, q_d = spring_damping(model, v, w, v_blk1, w_top(w_td))
+        fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
+        ca, cq = contact_forces(model, geo, fn, v, w)
+        ba, bq = bit(v[-1], w[-1])
+        fa = (fa + gravity + ca).at[-1].add(ba)
+        fq = (fq + cq).at[-1].add(bq)
+        rs = jnp.stack([m * (v - ys.v) - h * fa, jz * (w - ys.w) - h * fq], axis=-1)
+        r0 = jnp.stack([xx[0, 0], top_residual(w_td, w[0], phi[0])])
+        return jnp.concatenate([r0[None, :], rs], axis=0)
+
+    ka, kt = model.k_axial, model.k_torsion
+    ca_, ct_ = model.c_axial, model.c_torsion
+
+    def nxt(a):
+        return jnp.concatenate([a[1:], jnp.zeros(1)])
+
+    diag_a = m + h * (0.25 * h * (ka + nxt(ka)) + ca_ + nxt(ca_))
+    diag_t = jz + h * (0.25 * h * (kt + nxt(kt)) + ct_ + nxt(ct_))
+    off_a = -h * (0.25 * h * ka + ca_)
+    off_t = -h * (0.25 * h * kt + ct_)
+    lower = jnp.stack([off_a, off_t], axis=-1)
+    upper = jnp.concatenate([lower[1:], jnp.zeros((1, 2))], axis=0)
+    # element 1's coupling to the top: the block is not an unknown; the top drive is (or not)
+    top_on = 0.0 if td is None else 1.0
+    lower = lower.at[0].set(jnp.stack([0.0, top_on * off_t[0]]))
+    lower = jnp.concatenate([jnp.zeros((1, 2)), lower], axis=0)
+    base = jnp.zeros((model.n, 2, 2)).at[:, 0, 0].set(diag_a).at[:, 1, 1].set(diag_t)
+    jac_local = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
+        contact_forces_one(model, geo, fn, v, w, i)), argnums=(0, 1)))
+    jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
+    jac_top = jax.jacfwd(top_residual, argnums=(0, 1))
+    idx = jnp.arange(model.n)
+
+    def newton_update(xx):
+        x = xx[1:]
+        res = residual(xx)
+        jl = jac_local(x[:, 0], x[:, 1], idx)
+        jloc = jnp.stack([jl[0], jl[1]], axis=-1)
+        jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
+        _, phi = mid(x)
+        d00, d01 = jac_top(xx[0, 1], x[0, 1], phi[0])
+        diag0 = jnp.array([[1.0, 0.0], [0.0, 0.0]]).at[1, 1].set(d00)
+        a = jnp.concatenate([diag0[None], base - h * jloc], axis=0)
+        up = jnp.concatenate([jnp.stack([0.0, d01])[None, :], upper], axis=0)
+        from .solver import block_tridiagonal_solve
+
+        return block_tridiagonal_solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(lower),
+                                       jax.lax.stop_gradient(up), -res)
+
+    def finish(xx):
+        x = xx[1:]
+        w_td = xx[0, 1]
+        v1, w1 = x[:, 0], x[:, 1]
+        u1 = ys.u + 0.5 * h * (ys.v + v1) - db
+        phi1 = ys.phi + 0.5 * h * (ys.w + w1) - da
+        xb0 = model.md_top0 + b0 + model.string_length + ys.u[-1]
+        xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
+        rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
+        decay = -jnp.expm1(-rate * h)
+        vel = (xb1 - xb0) / h
+        ds = (xb0 - ys.s) * decay + vel * (h - decay / rate)
+        s1 = ys.s + smooth_relu(ds, model.doc_width * decay)
+        string = State(u=u1, phi=phi1, v=v1, w=w1, s=s1)
+        # top drive
+        if td is None:
+            delta1, w_td1 = sf.td_angle, w_set1
+            tm, excess, integral = sf.td_torque, sf.td_excess, sf.td_integral
+        else:
+            _, phim = mid(x)
+            q1m = q1_of(w_td, w1[0], phim[0])
+            tm, raw, integral = td.motor_torque(w_set1, w_td, q1m, sf.td_torque_filtered,
+                                                sf.td_integral, sf.td_excess, h)
+            excess = raw - tm
+            delta1 = sf.td_angle + 0.5 * h * (sf.td_speed + w_td) - da
+            w_td1 = w_td
+        hl, q1 = _surface_loads(model, string, delta1, v_blk1, None, w_td1)
+        if td is None:
+            tm = q1
+            qf = q1
+        else:
+            qf = sf.td_torque_filtered + (q1 - sf.td_torque_filtered) * (
+                -jnp.expm1(-h / td.torque_filter))
+        # autodriller
+        if ad is None:
+            b_next, v_next = b1, drive.block_velocity(t1)
+            e_w, e_q = sf.wob_error, sf.torque_error
+        else:
+            e_w = ad.wob_set(t1) - (sf.hookload_off_bottom - hl)
+            e_q = ad.torque_set(t1) - q1
+            v_next = ad.update(t1, h, sf.block_velocity, drive.block_velocity(t1),
+                               sf.wob_error, sf.torque_error, e_w, e_q)
+            b_next = b1
+        surf = SurfaceState(td_angle=delta1, td_speed=w_td1, td_integral=integral,
+                            td_excess=excess, td_torque_filtered=qf, td_torque=tm,
+                            block_position=b_next, block_velocity=v_next, wob_error=e_w,
+                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom)
+        return ControlledState(string, surf)
+
+    xx0 = jnp.concatenate([jnp.stack([0.0, sf.td_speed])[None, :], x0s], axis=0)
+    return xx0, newton_update, finish
+
+
+def controlled_step(model, drive, control, t0, t1, y0: ControlledState, max_iterations=20,
+                    rtol=1e-6, atol=1e-8):
+    """One step with surface control (same Newton strategy as
+    :func:`jaxdrill.solver.semi_implicit_step`: iterations on constants, one differentiable
+    update = implicit-function derivative). Returns (y1, err)."""
+    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0))
+    x0, update_c, _ = _controlled_system(*const)
+    r = jax.lax.stop_gradient(model.contact_radius)
+    r_ext = jnp.concatenate([r[:1], r])
+    guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
+    guard = jnp.concatenate([jnp.full((1, 2), jnp.inf), guard], axis=0)
+    guard = jax.lax.stop_gradient(guard)
+
+    def err_of(x, dx):
+        scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r_ext)
+        return jnp.max(jnp.abs(dx) / scale)
+
+    def cond(c):
+        k, _, err = c
+        return (k < max_iterations) & (err > 1.0)
+
+    def body(c):
+        k, x, _ = c
+        x_new = x + update_c(x)
+        flip = (x * x_new < 0) & (jnp.abs(x) > guard)
+        x_new = jnp.where(flip, 0.0, x_new)
+        return k + 1, x_new, err_of(x_new, x_new - x)
+
+    _, x_star, err = jax.lax.while_loop(cond, body, (0, x0, jnp.inf))
+    x_star = jax.lax.stop_gradient(x_star)
+    _, update, finish = _controlled_system(model, drive, control, t0, t1, y0)
+    x1 = x_star + update(x_star)
+    y1 = finish(x1)
+    finite = jnp.all(jnp.isfinite(x1)) & jnp.isfinite(y1.string.s)
+    return y1, jnp.where(finite, err, jnp.inf)
+
+
+def controlled_vector_field(t, y, args):
+    """Structural stand-in for diffrax's term (shape checks only): with surface control the
+    SemiImplicit solver integrates the system itself and never evaluates the term."""
+    return jax.tree.map(jnp.zeros_like, y)
+
+
+def controlled_channels(t, y: ControlledState, args):
+    """Output channels with surface control (``surface_channels`` plus the controller's)."""
+    model, drive, control = args
+    ys, sf = y
+    ad = control.autodriller
+    if ad is None:
+        block, v_blk = drive.block_displacement(t), drive.block_velocity(t)
+    else:
+        block, v_blk = sf.block_position, sf.block_velocity
+    w_td = sf.td_speed if control.top_drive is not None else drive.rotary_speed(t)
+    t_el, q_el = spring_elastic(model, ys.u, ys.phi)
+    q_el = q_el.at[0].add(model.k_torsion[0] * sf.td_angle)
+    t_d, q_d = spring_damping(model, ys.v, ys.w, v_blk, w_td)
+    xb = model.bit_depth(block, ys.u)
+    wob, tob, d, _ = bit_forces(model, ys.s, xb, ys.v[-1], ys.w[-1])
+    tension = t_el + t_d
+    torque = q_el + q_d
+    below_t = jnp.concatenate([tension[1:], -jnp.reshape(wob, (1,))])
+    below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
+    hookload = tension[0] + model.block_weight
+    tm = sf.td_torque if control.top_drive is not None else torque[0]
+    return dict(
+        hookload=hookload,
+        surface_torque=torque[0],
+        top_drive_speed=w_td,
+        block_velocity=v_blk,
+        block_position=block,
+        top_drive_angle=drive.rotation(t) + sf.td_angle,
+        bit_depth=xb,
+        hole_depth=jnp.maximum(ys.s, xb),
+        wob=wob,
+        tob=tob,
+        doc=d,
+        bit_speed=ys.w[-1],
+        bit_velocity=ys.v[-1],
+        rop=cut_rate(model, d, ys.w[-1]),
+        element_velocity=ys.v,
+        element_speed=ys.w,
+        element_tension=0.5 * (tension + below_t),
+        element_torque=0.5 * (torque + below_q),
+        element_md=model.element_md(block, ys.u),
+        top_drive_torque=tm,
+        top_drive_speed_setpoint=drive.rotary_speed(t),
+        top_drive_integral=sf.td_integral,
+        wob_estimate=sf.hookload_off_bottom - hookload,
+    )
+
+
+def wrap_initial_state(model, drive, control, y0):
+    """ControlledState from a string State (or pass a ControlledState through)."""
+    if isinstance(y0, ControlledState):
+        return y0
+    return ControlledState(y0, initial_surface_state(model, drive, control, y0))
+
