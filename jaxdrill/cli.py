@@ -1,7 +1,11 @@
 """The ``jaxdrill`` command line.
 
 ``jaxdrill simulate SCENARIO.toml --out DIR`` writes ``DIR/result.csv`` (SI, the columns of
-:meth:`jaxdrill.Result.to_pandas`), ``DIR/summary.json`` and the standard figures. A bad scenario
+:meth:`jaxdrill.Result.to_pandas`), ``DIR/summary.json`` and the standard figures. A 2-DOF
+torsional scenario (``datasets/scenarios/twodof_*.toml``, a ``[params]`` table) is dispatched to
+:func:`jaxdrill.twodof.load_twodof_scenario` / :func:`~jaxdrill.twodof.simulate_twodof`: the
+table holds its channels (SI), the summary its stick-slip metrics on the steady window (second
+half of the run) and the figure ``twodof.png`` bit and top-drive speed and torques. A bad scenario
 prints the :class:`~jaxdrill.scenario.ScenarioError` message (no traceback) and exits with 2.
 ``jaxdrill tnd ...`` is registered when ``calibration.cli_tnd`` is importable (it lives outside
 the library: the CLI may dispatch to ``calibration`` lazily, never the reverse).
@@ -10,6 +14,7 @@ the library: the CLI may dispatch to ``calibration`` lazily, never the reverse).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import json
 import math
@@ -19,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "build_parser", "summarise"]
+__all__ = ["main", "build_parser", "summarise", "summarise_twodof", "TWODOF_UNITS"]
 
 _RPM = 60.0 / (2.0 * math.pi)
 
@@ -31,6 +36,9 @@ def _add_simulate(sub):
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
     p.add_argument("--dt", type=float, default=None, help="solver step [s]; overrides [run].dt")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s]; overrides [run].duration ([simulation].t1 of a "
+                   "2-DOF scenario)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
@@ -130,16 +138,23 @@ def summarise(res, drive, scenario=None) -> dict:
 
 def _simulate(args) -> int:
     from .plots import element_labels, save_standard_plots
-    from .scenario import load_scenario
+    from .scenario import is_twodof_scenario, load_scenario
 
     if args.format == "parquet" and importlib.util.find_spec("pyarrow") is None:
         print("jaxdrill: --format parquet needs pyarrow (pip install pyarrow); "
               "use --format csv", file=sys.stderr)
         return 2
+    for opt in ("dt", "duration"):
+        v = getattr(args, opt)
+        if v is not None and not v > 0:
+            print(f"jaxdrill: --{opt} must be > 0 [s]", file=sys.stderr)
+            return 2
+    if is_twodof_scenario(args.scenario):
+        return _simulate_twodof(args)
     sc = load_scenario(args.scenario)
-    if args.dt is not None and not args.dt > 0:
-        print("jaxdrill: --dt must be > 0 [s]", file=sys.stderr)
-        return 2
+    if args.duration is not None:
+        sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run,
+                                                             duration=float(args.duration)))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -160,6 +175,85 @@ def _simulate(args) -> int:
         labels = element_labels(sc.string, sc.run.element_length)
         written += save_standard_plots(res, out, sc.drive, name=sc.name, labels=labels)
     print(f"jaxdrill: {sc.name}: {summary['duration_s']:.1f} s simulated in {wall:.1f} s; "
+          f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+# SI units of the 2-DOF channels (column names of the result table)
+TWODOF_UNITS = {
+    "bit_speed": "rad_per_s", "top_drive_speed": "rad_per_s", "twist": "rad", "tob": "N_m",
+    "surface_torque": "N_m", "torque_difference": "N_m", "motor_current": "A",
+    "motor_twist": "rad", "wob": "N", "rop": "m_per_s",
+}
+
+
+def summarise_twodof(res, t_steady: float, name="", stuck_threshold=0.1) -> dict:
+    """Stick-slip metrics of a 2-DOF result on its steady window t >= ``t_steady`` [s]:
+    severity (max − min) / (2 mean) of bit speed, peak bit speed, stuck fraction
+    (|ω_b| < ``stuck_threshold`` rad/s), period, means of bit speed, TOB and drive torque."""
+    from . import metrics
+
+    t = np.asarray(res.ts)
+    ch = {k: np.asarray(v) for k, v in res.channels.items()}
+    sl = metrics.window(t, t_steady)
+    w = ch["bit_speed"][sl]
+    m = {k: float(v) for k, v in metrics.stick_slip_metrics(t[sl], w, stuck_threshold).items()}
+    mean_w = m["mean_bit_speed"]
+    return {
+        "scenario": name, "model": "twodof", "duration_s": float(t[-1]),
+        "steady_window_s": [float(t[sl][0]), float(t[-1])],
+        "stick_slip_severity": m["severity"] if abs(mean_w) > 1e-9 else None,
+        "peak_bit_speed_rad_per_s": m["peak_bit_speed"],
+        "peak_bit_rpm": m["peak_bit_speed"] * _RPM,
+        "stuck_fraction": m["stuck_fraction"], "stuck_threshold_rad_per_s": stuck_threshold,
+        "period_s": m["period"] if math.isfinite(m["period"]) else None,
+        "mean_bit_speed_rad_per_s": mean_w, "mean_bit_rpm": mean_w * _RPM,
+        "mean_top_drive_rpm": float(np.mean(ch["top_drive_speed"][sl])) * _RPM,
+        "mean_tob_N_m": float(np.mean(ch["tob"][sl])),
+        "mean_surface_torque_N_m": float(np.mean(ch["surface_torque"][sl])),
+        "max_surface_torque_N_m": float(np.max(ch["surface_torque"][sl])),
+        "num_steps": int(np.asarray(res.stats.get("num_steps", 0))),
+    }
+
+
+def _simulate_twodof(args) -> int:
+    import pandas as pd
+
+    from .plots import save_twodof_plot
+    from .scenario import ScenarioError
+    from .twodof import load_twodof_scenario, simulate_twodof
+
+    if args.format == "parquet":
+        print("jaxdrill: --format parquet is not supported for 2-DOF scenarios; use --format "
+              "csv", file=sys.stderr)
+        return 2
+    try:
+        sc = load_twodof_scenario(args.scenario)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    name = sc.meta.get("scenario", {}).get("name") or Path(args.scenario).stem
+    t1 = float(args.duration) if args.duration is not None else sc.t1
+    dt = float(args.dt) if args.dt is not None else sc.dt
+    save_every = max(dt, min(0.05, t1 / 200.0))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = simulate_twodof(sc.params, sc.drive, t1, dt=dt, save_every=save_every)
+    wall = time.perf_counter() - t0
+    cols = {f"{k}_{TWODOF_UNITS.get(k, '')}".rstrip("_"): np.asarray(v)
+            for k, v in res.channels.items()}
+    df = pd.DataFrame(cols, index=pd.Index(np.asarray(res.ts), name="time_s"))
+    table = out / "result.csv"
+    df.to_csv(table)
+    summary = summarise_twodof(res, 0.5 * float(np.asarray(res.ts)[-1]), name=name)
+    summary.update(mode=sc.drive.mode, dt_s=dt, wall_time_s=wall)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    written = [table, out / "summary.json"]
+    if not args.no_plots:
+        written += save_twodof_plot(res, out, name=name)
+    sev = summary["stick_slip_severity"]
+    print(f"jaxdrill: {name} (2-DOF, {sc.drive.mode} drive): {t1:.1f} s simulated in "
+          f"{wall:.1f} s; severity {sev if sev is None else round(sev, 3)}; "
           f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from .units import from_si
 
-__all__ = ["surface_figure", "downhole_figure", "elements_figure", "save_standard_plots"]
+__all__ = ["surface_figure", "downhole_figure", "elements_figure", "save_standard_plots",
+           "twodof_figure", "save_twodof_plot"]
 
 
 def _plt():
@@ -134,3 +135,28 @@ def save_standard_plots(res, out_dir, drive=None, name="", labels=None) -> list[
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def twodof_figure(res, title="2-DOF torsional"):
+    """A 2-DOF result (:func:`jaxdrill.twodof.simulate_twodof`): bit and top-drive speed [rpm],
+    torque on bit and drive torque [kN·m]."""
+    c = res.channels
+    panels = [
+        ("speed [rpm]", [("bit", from_si(np.asarray(c["bit_speed"]), "rpm")),
+                         ("top drive", from_si(np.asarray(c["top_drive_speed"]), "rpm"))]),
+        ("torque [kN·m]", [("TOB", np.asarray(c["tob"]) / 1e3),
+                           ("drive", np.asarray(c["surface_torque"]) / 1e3)]),
+    ]
+    return _grid(panels, title, res, None)
+
+
+def save_twodof_plot(res, out_dir, name="") -> list[Path]:
+    """Write ``twodof.png`` (:func:`twodof_figure`) to ``out_dir``; returns the paths."""
+    plt = _plt()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig = twodof_figure(res, title=(f"{name}: " if name else "") + "2-DOF torsional")
+    p = out_dir / "twodof.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return [p]

@@ -29,7 +29,7 @@ from .string import KINDS, Bit, Component, DrillString
 from .trajectory import Survey, build_hold_survey
 
 __all__ = ["ScenarioError", "Scenario", "RunOptions", "Field", "SCHEMA", "load_scenario",
-           "parse_scenario"]
+           "parse_scenario", "is_twodof_scenario"]
 
 
 class ScenarioError(ValueError):
@@ -534,6 +534,26 @@ class Scenario:
                         **kw)
 
 
+def is_twodof_scenario(path) -> bool:
+    """True when ``path`` is a 2-DOF torsional scenario (a ``[params]`` table, the format of
+    ``datasets/scenarios/twodof_*.toml`` read by :func:`jaxdrill.twodof.load_twodof_scenario`);
+    False for a lumped string scenario or a file that cannot be read (``load_scenario`` then
+    reports the problem)."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        try:
+            import tomli as tomllib
+        except ImportError:
+            return False
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except Exception:
+        return False
+    return isinstance(data.get("params"), dict)
+
+
 def load_scenario(path) -> Scenario:
     """Read a TOML scenario file (paths inside it are relative to the file)."""
     try:
@@ -561,7 +581,8 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
     if "params" in data:  # the other format kept in datasets/scenarios (twodof_*.toml)
         raise ScenarioError("params: this is a 2-DOF torsional scenario (twodof_*.toml), not a "
                             "lumped string scenario; load it with "
-                            "jaxdrill.twodof.load_twodof_scenario")
+                            "jaxdrill.twodof.load_twodof_scenario (`jaxdrill simulate` "
+                            "dispatches to it by itself)")
     for k in data:
         if k not in _TOP:
             close = difflib.get_close_matches(k, _TOP, 1)

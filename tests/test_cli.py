@@ -82,3 +82,31 @@ def test_parser_has_simulate():
     ap = build_parser()
     args = ap.parse_args(["simulate", "x.toml", "--out", "o", "--dt", "0.01"])
     assert args.dt == 0.01 and args.format == "csv"
+
+
+def test_simulate_twodof_scenario_dispatches(tmp_path):
+    """A twodof_*.toml file goes to jaxdrill.twodof (seed 004: the bit stick-slips)."""
+    from pathlib import Path
+
+    scen = Path(__file__).resolve().parents[1] / "datasets/scenarios/twodof_004_rocks.toml"
+    out = tmp_path / "td"
+    rc = main(["simulate", str(scen), "--out", str(out), "--duration", "20", "--dt", "1e-2",
+               "--no-progress"])
+    assert rc == 0
+    df = pd.read_csv(out / "result.csv", index_col=0)
+    assert df.index.name == "time_s" and df.index[-1] == pytest.approx(20.0)
+    assert {"bit_speed_rad_per_s", "top_drive_speed_rad_per_s", "tob_N_m",
+            "surface_torque_N_m"} <= set(df.columns)
+    assert df["top_drive_speed_rad_per_s"].iloc[-1] == pytest.approx(5.0)  # [drive] omega
+    s = json.loads((out / "summary.json").read_text())
+    assert s["model"] == "twodof" and s["scenario"] == "seed004_rocks"
+    assert s["steady_window_s"] == pytest.approx([10.0, 20.0])
+    # seed 004 base case: full stick-slip, bit stuck for a good part of the cycle
+    assert s["stick_slip_severity"] > 1.0 and 0.2 < s["stuck_fraction"] < 0.8
+    assert s["peak_bit_speed_rad_per_s"] > 2 * 5.0
+    assert (out / "twodof.png").stat().st_size > 10_000
+
+
+def test_simulate_bad_duration_exits_2(tiny_toml, tmp_path, capsys):
+    rc = main(["simulate", str(tiny_toml), "--out", str(tmp_path), "--duration", "0"])
+    assert rc == 2 and "--duration" in capsys.readouterr().err
