@@ -392,7 +392,8 @@ def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledSta
         """Torque of spring 1 at the midpoint / new velocities."""
         return kt0 * (delta_mid(w_td) - phi1) + ct0 * (w_top(w_td) - w1)
 
-    def top_residual(w_td, w1, phi1):
+    def top_residual(w_td, w1):
+        phi1 = ys.phi[0] + 0.25 * h * (ys.w[0] + w1) - 0.5 * da
         if td is None:
             return w_td - w_set1
         q1 = q1_of(w_td, w1, phi1)
@@ -414,7 +415,7 @@ def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledSta
         fa = (fa + gravity + ca).at[-1].add(ba)
         fq = (fq + cq).at[-1].add(bq)
         rs = jnp.stack([m * (v - ys.v) - h * fa, jz * (w - ys.w) - h * fq], axis=-1)
-        r0 = jnp.stack([xx[0, 0], top_residual(w_td, w[0], phi[0])])
+        r0 = jnp.stack([xx[0, 0], top_residual(w_td, w[0])])
         return jnp.concatenate([r0[None, :], rs], axis=0)
 
     ka, kt = model.k_axial, model.k_torsion
@@ -446,8 +447,7 @@ def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledSta
         jl = jac_local(x[:, 0], x[:, 1], idx)
         jloc = jnp.stack([jl[0], jl[1]], axis=-1)
         jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
-        _, phi = mid(x)
-        d00, d01 = jac_top(xx[0, 1], x[0, 1], phi[0])
+        d00, d01 = jac_top(xx[0, 1], x[0, 1])
         diag0 = jnp.array([[1.0, 0.0], [0.0, 0.0]]).at[1, 1].set(d00)
         a = jnp.concatenate([diag0[None], base - h * jloc], axis=0)
         up = jnp.concatenate([jnp.stack([0.0, d01])[None, :], upper], axis=0)
