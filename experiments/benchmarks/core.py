@@ -229,7 +229,8 @@ def errors(tq, wb, ref, t_from=10.0):
     dominated by small shifts in the timing of slip events, the statistics are not."""
     m = min(len(tq), len(ref[0]))
     tq, wb, rt, rw = (np.asarray(a)[:m] for a in (tq, wb, ref[0], ref[1]))
-    sel = grid(SAVE_EVERY * (m - 1)) >= t_from
+    span = SAVE_EVERY * (m - 1)
+    sel = grid(span) >= min(t_from, 0.5 * span)  # short spans: their second half
 
     def sev(w):
         return (w.max() - w.min()) / (2 * w.mean())
@@ -278,6 +279,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer N and shorter spans (< 5 min)")
     ap.add_argument("--json", type=Path, help="write the rows as JSON to this path")
+    ap.add_argument("--ns", type=int, nargs="+", help="only these element counts (full run)")
+    ap.add_argument("--append", action="store_true",
+                    help="keep the rows already in --json (rows with the same N are replaced)")
     ap.add_argument("--table", type=Path, help="print the markdown table of a JSON result")
     ap.add_argument("--memory-child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -295,9 +299,11 @@ def main(argv=None):
         ref_dt, dt_study, check_rtol = {5: 1e-3, 63: 1e-3}, (), None
     else:
         ns, t1, dt = (5, 20, 63, 100, 500), 120.0, 5e-3
-        base_span = {5: 30.0, 20: 30.0, 63: 30.0, 100: 20.0, 500: 5.0}
+        base_span = {5: 30.0, 20: 30.0, 63: 30.0, 100: 20.0, 500: 10.0}
         ref_dt = {5: 5e-4, 20: 5e-4, 63: 5e-4, 100: 5e-4, 500: 1e-3}
         dt_study, check_rtol = (1e-2, 2e-3, 1e-3), 1e-6
+    if args.ns:
+        ns = tuple(args.ns)
     lsoda_rtol = 1e-4  # error comparable to jaxdrill at dt = 5 ms (see the README)
     t_start = time.perf_counter()
     info = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
@@ -305,6 +311,11 @@ def main(argv=None):
                 jaxdrill_dt=dt, lsoda_rtol=lsoda_rtol, reference=f"jaxdrill dt={ref_dt} by N",
                 load_average_at_start=os.getloadavg())
     rows, extra = [], {}
+    if args.append and args.json and args.json.exists():
+        old = json.loads(args.json.read_text())
+        rows = old.pop("rows")
+        info = {**old.pop("info"), **info, "appended": list(ns)}
+        extra = old
 
     def log(*a):
         print(f"[{time.perf_counter() - t_start:7.1f}s]", *a, flush=True)
@@ -358,7 +369,8 @@ def main(argv=None):
             log("  reference check", extra["reference_check"])
         row["lsoda_speedup"] = row["lsoda_s"] / row["jaxdrill_s"]
         row["rk45_speedup"] = row["rk45_fixed_1ms_s"] / row["jaxdrill_s"]
-        rows.append(row)
+        rows = [r for r in rows if r["n_elements"] != row["n_elements"]] + [row]
+        rows.sort(key=lambda r: r["n_elements"])
         if args.json:  # write as we go
             _write(args.json, rows, info, extra)
 
