@@ -309,6 +309,13 @@ class Problem:
         self.n_jev += 1
         return np.asarray(self._f["jac"](self._z(z), self.model, self.batch))
 
+    def residual_and_jacobian(self, z) -> tuple[np.ndarray, np.ndarray]:
+        """Residual and forward-mode Jacobian from one ``jacfwd`` pass (the primal is shared
+        by the tangents: cheaper than :meth:`residual` then :meth:`jacobian`)."""
+        self.n_jev += 1
+        J, r = self._f["res_jac"](self._z(z), self.model, self.batch)
+        return np.asarray(r), np.asarray(J)
+
     def loss(self, z) -> float:
         r = self.residual(z)
         return float(0.5 * np.sum(r**2) / self.n_used)
@@ -361,6 +368,8 @@ def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
 
     return {"res": jax.jit(lambda z, m, b: residual(z, m, b, fwd)),
             "jac": jax.jit(jax.jacfwd(lambda z, m, b: residual(z, m, b, fwd)[0])),
+            "res_jac": jax.jit(jax.jacfwd(lambda z, m, b: (lambda r: (r, r))(
+                residual(z, m, b, fwd)[0]), has_aux=True)),
             "vg": jax.jit(jax.value_and_grad(loss))}
 
 
