@@ -151,7 +151,7 @@ class NumpyModel:
         pen = xb - s
         d = _relu(pen, self.doc_width)
         contact = 0.5 * (1.0 + _sign(pen, self.doc_width))
-        wob = _relu(k_wob * d + self.c_bit * v[-1] * contact, 1.0)
+        wob = _relu(k_wob * d + self.c_bit * v[-1], 1.0) * contact
         tob = k_tq * d * _sign(w[-1], self.omega_width)
 
         # soft-string normal force from the elastic tensions
