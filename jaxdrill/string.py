@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .units import G0
+
 __all__ = ["Steel", "Component", "DrillPipe", "HWDP", "Collar", "Stabiliser", "Motor", "Bit",
            "DrillString", "ElementTable", "KINDS"]
 
@@ -215,7 +217,8 @@ class DrillString:
 
     @property
     def air_weight(self) -> float:  # [N]
-        return float(sum(c.linear_mass * c.length for c in self.components) + self.bit.mass) * 9.81
+        mass = sum(c.linear_mass * c.length for c in self.components) + self.bit.mass
+        return float(mass) * G0
 
     def elements(self, element_length: float | None = None) -> ElementTable:
         """Cut the string into elements: ``n_elements`` per component where given, else about

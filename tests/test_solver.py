@@ -115,7 +115,8 @@ def test_stick_durations_converge_to_the_nonsmooth_reference_as_width_shrinks():
 # -- gradients ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def grad_case():
-    model, y0 = place(hebron_like(), hole_depth=2600.0)
+    # Stribeck velocity 0.5 m/s: μ_s acts during sliding too, not only at break-away
+    model, y0 = place(hebron_like(v_stribeck=0.5), hole_depth=2600.0)
     drive = jd.drive_from_phases([jd.Phase("drill", 25.0, si(27, "m_per_h"), si(120, "rpm"),
                                            ramp=10.0)])
     names = ("mu_k_open", "mu_s_open", "c_bh_tangential", "k_wob")
@@ -139,11 +140,10 @@ def _central_fd(f, x, h=1e-4):
 @pytest.mark.parametrize("mode", ["reverse", "forward"])
 def test_gradients_match_central_finite_differences(grad_case, mode):
     """d loss / d (μ_k, μ_s, borehole torsional damping, k_WOB) against central differences
-    (h = 1e-4 on scale factors). Measured: relative error ~2e-6 for μ_k, damping and k_WOB;
-    ~1e-3 for μ_s, whose derivative is 350x smaller here (it acts only at break-away), so the
-    difference quotient's noise (the solver's discrete Newton iteration counts, ~1e-10 in the
-    loss) dominates: forward mode, reverse mode and a 1000x tighter Newton tolerance give the
-    same gradient to 1e-8."""
+    (h = 1e-4 on scale factors; measured relative error <= 7e-6). The loss carries noise of
+    ~1e-10 from the solver's discrete Newton iteration counts, which bounds the difference
+    quotient's accuracy; forward mode, reverse mode and a 1000x tighter Newton tolerance give
+    the same gradient to 1e-8."""
     loss, x0 = grad_case
     if mode == "reverse":
         g = jax.jit(jax.grad(loss))(x0)
@@ -152,8 +152,7 @@ def test_gradients_match_central_finite_differences(grad_case, mode):
     fd = _central_fd(loss, x0)
     assert np.all(np.abs(fd) > 1e-6)  # every parameter matters in this case
     g = np.asarray(g)
-    np.testing.assert_allclose(g[[0, 2, 3]], fd[[0, 2, 3]], rtol=2e-5)
-    np.testing.assert_allclose(g[1], fd[1], rtol=3e-3)
+    np.testing.assert_allclose(g, fd, rtol=1e-4)
 
 
 # -- structure ------------------------------------------------------------------------------
