@@ -23,10 +23,12 @@ reverse-mode gradient: the choice for many parameters). Several starts (``n_star
 the lowest loss kept.
 
 Uncertainty: Gauss-Newton covariance of the natural parameters at the optimum,
-Cov = s² (Jᵀ J)⁻¹ with J the Jacobian of the (Huber-)scaled residuals and s² = Σ r²/(n - p).
+Cov = s² (Jᵀ J)⁻¹ with J the Jacobian of the (Huber-)scaled residuals and s² the robust
+(1.4826 MAD)² of the used residuals (:func:`covariance`; ``Σ r²/(n - p)`` on request).
 Residuals of 1 Hz field data are autocorrelated; the covariance then understates the spread
 (the report prints the lag-1 autocorrelation so the reader can judge; with white noise, as in
-the synthetic tests, the 95 % intervals cover the truth at the nominal rate).
+the synthetic tests, the 95 % intervals cover the truth at about the nominal rate:
+experiments/calibration/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -562,16 +564,29 @@ def residual_stats(prob: Problem, x) -> tuple[list[dict], dict]:
     return out, sim
 
 
-def covariance(prob: Problem, z, cond_limit: float = 1e12):
+def covariance(prob: Problem, z, cond_limit: float = 1e12, noise: str = "mad"):
     """Gauss-Newton covariance of the natural parameters (module doc). Parameters the data do
     not resolve (singular or ill-conditioned JᵀJ) get infinite std, set aside greedily by
-    their sensitivity."""
+    their sensitivity.
+
+    ``noise``: the residual variance s². ``"mad"`` (default): (1.4826 MAD)² of the used scaled
+    residuals, times n/(n - p): spikes that the Hampel mask missed sit beyond the Huber δ, where
+    the fit gives them little weight; they would inflate Σ r²/(n - p) (the coverage study,
+    experiments/calibration/RESULTS.md, measured 100 % coverage of the nominal 95 % with it).
+    ``"rms"``: Σ r²/(n - p)."""
     r = prob.residual(z)
     Jz = prob.jacobian(z)
     dxdz = prob.pset.dnatural_dfree(z)
     J = Jz / dxdz[None, :]
     n, p = prob.n_used, prob.pset.p
-    s2 = float(r @ r / max(n - p, 1))
+    if noise == "rms":
+        s2 = float(r @ r / max(n - p, 1))
+    elif noise == "mad":
+        used = r[np.asarray(prob.batch.mask).reshape(-1) > 0]
+        s2 = float((1.4826 * np.median(np.abs(used - np.median(used)))) ** 2
+                   * n / max(n - p, 1))
+    else:
+        raise ConfigError(f"covariance noise {noise!r}: choose 'mad' or 'rms'")
     A = J.T @ J
     d = np.sqrt(np.maximum(np.diag(A), 1e-300))
     As = A / np.outer(d, d)
