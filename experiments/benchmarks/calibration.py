@@ -203,7 +203,8 @@ def table(res: dict) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="120 s log instead of 600 s")
+    ap.add_argument("--quick", action="store_true",
+                    help="120 s log instead of 600 s, max_nfev 10 (unless given)")
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--p", type=int, nargs="+", default=[4, 20], choices=[4, 20])
     ap.add_argument("--dt", type=float, default=1e-2, help="simulator step [s]")
@@ -213,6 +214,8 @@ def main(argv=None):
                     help="comma list of jax, jax_eager, fd")
     a = ap.parse_args(argv)
     duration = 120.0 if a.quick else 600.0
+    if a.quick and a.max_nfev == 30:
+        a.max_nfev = 10
     res = {"command": " ".join([os.path.basename(sys.executable)] + sys.argv),
            "machine": platform.platform(), "cpu_count": os.cpu_count(),
            "jax": jax.__version__, "blas_threads": 1, "cases": []}

@@ -62,7 +62,7 @@ def setup(element_length=None):
 
 def one_fit(base, ps, truth_model, duration, seed, dt=1e-2, noisy=True, max_iter=15):
     log = dyn.synthetic_log(truth_model, drive(duration), duration, dt=dt, wob0=WOB0,
-                            noise=NOISE if noisy else None, seed=seed,
+                            noise=NOISE if noisy else None, seed=max(seed, 0),
                             nulls=3 if noisy else 0, spikes=2 if noisy else 0)
     wins = dyn.prepare(log, [dyn.Window(0.0, duration, "drill", on_bottom=True, wob0=WOB0)],
                        CHANNELS, spinup=0.0)
