@@ -74,10 +74,12 @@ class Schedule(eqx.Module):
 
 
 class Drive(eqx.Module):
-    """Block velocity [m/s, down positive] and top-drive speed [rad/s] schedules."""
+    """Block velocity [m/s, down positive], top-drive speed [rad/s] and (optional) pump flow
+    [m³/s] schedules."""
 
     block_velocity: Schedule
     rotary_speed: Schedule
+    flow: Schedule | None = None  # pump flow rate at the motor [m³/s]; None = pumps off
     phase_names: tuple = eqx.field(static=True, default=())
     phase_starts: tuple = eqx.field(static=True, default=())
 
@@ -121,6 +123,8 @@ class Phase:
     rocking_amplitude: float = 0.0
     rocking_period: float = 20.0
     name: str = ""
+    flow: float = 0.0
+    flow_ramp: float | None = None
 
     def __post_init__(self):
         label = f"phase {self.name or self.operation!r}"
@@ -130,6 +134,10 @@ class Phase:
             raise ValueError(f"{label}: duration must be > 0 s")
         if not (0 <= self.ramp <= self.duration):
             raise ValueError(f"{label}: ramp must be within 0..duration")
+        if self.flow < 0:
+            raise ValueError(f"{label}: flow must be >= 0 [m³/s]")
+        if self.flow_ramp is not None and not (0 <= self.flow_ramp <= self.duration):
+            raise ValueError(f"{label}: flow_ramp must be within 0..duration")
         if self.rocking_amplitude < 0 or self.rocking_period <= 0:
             raise ValueError(f"{label}: rocking amplitude must be >= 0 and period > 0")
         sv, sw = OPERATIONS[self.operation]
@@ -149,7 +157,7 @@ def from_phases(phases) -> Drive:
     phases = list(phases)
     if not phases:
         raise ValueError("at least one phase is needed")
-    tv, vv, tw, ww = [0.0], [0.0], [0.0], [0.0]
+    tv, vv, tw, ww, tq, qq = [0.0], [0.0], [0.0], [0.0], [0.0], [0.0]
     amp, per, st, en = [], [], [], []
     t = 0.0
     names, starts = [], []
@@ -162,19 +170,23 @@ def from_phases(phases) -> Drive:
             vals.append(target)
             tt.append(t + p.duration)
             vals.append(target)
+        rq = max(p.ramp if p.flow_ramp is None else p.flow_ramp, STEP_TIME)
+        tq += [t + rq, t + p.duration]
+        qq += [p.flow, p.flow]
         if p.rocking_amplitude > 0:
             amp.append(p.rocking_amplitude)
             per.append(p.rocking_period)
             st.append(t)
             en.append(t + p.duration)
         t += p.duration
+    flow = Schedule(np.array(tq), np.array(qq)) if any(q > 0 for q in qq) else None
     return Drive(Schedule(np.array(tv), np.array(vv)),
                  Schedule(np.array(tw), np.array(ww), np.array(amp), np.array(per),
                           np.array(st), np.array(en)),
-                 phase_names=tuple(names), phase_starts=tuple(starts))
+                 flow=flow, phase_names=tuple(names), phase_starts=tuple(starts))
 
 
-def from_log(t, rotary_speed, block_velocity=None, block_position=None) -> Drive:
+def from_log(t, rotary_speed, block_velocity=None, block_position=None, flow=None) -> Drive:
     """Drive interpolated from a measured log (SI): time [s], top-drive speed [rad/s], and either
     block velocity [m/s, down positive] or block position [m, down positive]. Time is shifted so
     the log starts at t = 0."""
@@ -192,5 +204,6 @@ def from_log(t, rotary_speed, block_velocity=None, block_position=None) -> Drive
         if not np.all(np.isfinite(a)):
             raise ValueError(f"from_log: {name} has NaN/null samples; fill or mask them first")
     t0 = t - t[0]
+    q = None if flow is None else Schedule(t0, np.nan_to_num(np.asarray(flow, float)))
     return Drive(Schedule(t0, np.asarray(block_velocity, float)),
-                 Schedule(t0, np.asarray(rotary_speed, float)))
+                 Schedule(t0, np.asarray(rotary_speed, float)), flow=q)

@@ -34,6 +34,7 @@ import numpy as np
 
 from . import bit as bitlaw
 from .friction import contact_friction, smooth_relu
+from .motor import MotorParams, MotorSpec, motor_speed_at
 from .string import KINDS, DrillString
 from .trajectory import Survey, tangent_at
 from .units import G0
@@ -55,6 +56,7 @@ class State(NamedTuple):
     v: jnp.ndarray  # axial velocity [m/s], (N,)
     w: jnp.ndarray  # rotary speed [rad/s], (N,)
     s: jnp.ndarray  # rock surface under the bit [m MD], ()
+    motor: jnp.ndarray | None = None  # mud-motor rotor angle relative to the stator [rad], ()
 
 
 def _f(x):
@@ -108,6 +110,7 @@ class Model(eqx.Module):
     string_length: jnp.ndarray = eqx.field(converter=_f)  # [m]
     block_weight: jnp.ndarray = eqx.field(converter=_f)  # added to the hookload output [N]
     n_blades: int = eqx.field(static=True, default=1)
+    motor: MotorParams | None = None  # a PDM in the BHA (jaxdrill.motor), or none
 
     @property
     def n(self) -> int:
@@ -165,17 +168,43 @@ def geometry(model: Model, block, u) -> Geometry:
 
 
 # -- force pieces -----------------------------------------------------------------------------
-def spring_elastic(model: Model, u, phi):
-    """Elastic spring tension (N,) [N] and torque (N,) [N m]; spring i is above element i."""
+def spring_elastic(model: Model, u, phi, motor_angle=None):
+    """Elastic spring tension (N,) [N] and torque (N,) [N m]; spring i is above element i.
+
+    With a mud motor, the spring below the stator carries the rotor's angle relative to the
+    stator: its twist is φ_rotor − φ_stator − θ_motor."""
     du = jnp.diff(u, prepend=0.0)
     dphi = jnp.diff(phi, prepend=0.0)
+    if model.motor is not None and motor_angle is not None:
+        dphi = dphi.at[model.motor.index].add(-motor_angle)
     return model.k_axial * du, -model.k_torsion * dphi
 
 
-def spring_damping(model: Model, v, w, v_td, w_td):
+def spring_damping(model: Model, v, w, v_td, w_td, motor_speed=None):
     dv = v - jnp.concatenate([jnp.reshape(v_td, (1,)), v[:-1]])
     dw = w - jnp.concatenate([jnp.reshape(w_td, (1,)), w[:-1]])
+    if model.motor is not None and motor_speed is not None:
+        dw = dw.at[model.motor.index].add(-motor_speed)
     return model.c_axial * dv, -model.c_torsion * dw
+
+
+def flow_at(drive, t):
+    """Pump flow rate at the motor [m³/s] (0 when the drive has no flow schedule)."""
+    return jnp.asarray(0.0) if getattr(drive, "flow", None) is None else drive.flow(t)
+
+
+def motor_state(model: Model, drive, t, y):
+    """(rotor speed relative to the stator [rad/s], motor torque [N m], flow [m³/s]) at a state.
+
+    The torque the rotor transmits is the spring torque below the stator, which itself depends
+    on the rotor speed through the damper; the scalar equation is solved by Newton."""
+    j = model.motor.index
+    q = flow_at(drive, t)
+    _, q_el = spring_elastic(model, y.u, y.phi, y.motor)
+    dw = y.w[j] - (y.w[j - 1] if j > 0 else drive.rotary_speed(t))
+    c = model.c_torsion[j]
+    w_m = motor_speed_at(model.motor, q, q_el[j], c, dw)
+    return w_m, q_el[j] - c * (dw - w_m), q
 
 
 def node_from_springs(tension, torque):
@@ -203,11 +232,15 @@ def contact_forces(model: Model, geo: Geometry, fn, v, w):
 
 
 def bit_forces(model: Model, s, bit_depth, v_bit, w_bit):
-    """(WOB [N], TOB [N m], depth of cut [m], k_WOB) at the bit."""
+    """(WOB [N], TOB [N m], cut per blade d [m], elastic WOB per metre of d [N/m]) at the bit.
+
+    With n_b blades the depth of cut per revolution is n_b d (the seed's DOC), so the cutting
+    forces are k_WOB n_b d and k_TQ n_b d."""
     k_wob, k_tq = model.rock(jnp.maximum(s, bit_depth))
-    wob, tob, d = bitlaw.bit_reaction(bit_depth - s, v_bit, w_bit, k_wob, k_tq, model.c_bit,
-                                      model.doc_width, model.omega_width)
-    return wob, tob, d, k_wob
+    nb = model.n_blades
+    wob, tob, d = bitlaw.bit_reaction(bit_depth - s, v_bit, w_bit, nb * k_wob, nb * k_tq,
+                                      model.c_bit, model.doc_width, model.omega_width)
+    return wob, tob, d, nb * k_wob
 
 
 def cut_rate(model: Model, d, w_bit):
@@ -221,8 +254,9 @@ def vector_field(t, y: State, args):
     block = drive.block_displacement(t)
     v_td, w_td = drive.block_velocity(t), drive.rotary_speed(t)
     geo = geometry(model, block, y.u)
-    t_el, q_el = spring_elastic(model, y.u, y.phi)
-    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td)
+    w_m = motor_state(model, drive, t, y)[0] if model.motor is not None else None
+    t_el, q_el = spring_elastic(model, y.u, y.phi, y.motor)
+    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td, w_m)
     fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
     xb = model.bit_depth(block, y.u)
     wob, tob, d, k_wob = bit_forces(model, y.s, xb, y.v[-1], y.w[-1])
@@ -233,7 +267,7 @@ def vector_field(t, y: State, args):
     fa = fa.at[-1].add(-wob)
     fq = fq.at[-1].add(-tob)
     return State(u=y.v - v_td, phi=y.w - w_td, v=fa / model.mass, w=fq / model.inertia,
-                 s=cut_rate(model, d, y.w[-1]))
+                 s=cut_rate(model, d, y.w[-1]), motor=w_m)
 
 
 def surface_channels(t, y: State, args):
@@ -241,8 +275,9 @@ def surface_channels(t, y: State, args):
     model, drive = args
     block = drive.block_displacement(t)
     v_td, w_td = drive.block_velocity(t), drive.rotary_speed(t)
-    t_el, q_el = spring_elastic(model, y.u, y.phi)
-    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td)
+    w_m = motor_state(model, drive, t, y)[0] if model.motor is not None else None
+    t_el, q_el = spring_elastic(model, y.u, y.phi, y.motor)
+    t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td, w_m)
     xb = model.bit_depth(block, y.u)
     wob, tob, d, _ = bit_forces(model, y.s, xb, y.v[-1], y.w[-1])
     tension = t_el + t_d
@@ -250,7 +285,7 @@ def surface_channels(t, y: State, args):
     # loads at element centres: mean of the springs above and below (the bit below the last)
     below_t = jnp.concatenate([tension[1:], -jnp.reshape(wob, (1,))])
     below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
-    return dict(
+    out = dict(
         hookload=tension[0] + model.block_weight,
         surface_torque=torque[0],
         top_drive_speed=w_td,
@@ -261,7 +296,7 @@ def surface_channels(t, y: State, args):
         hole_depth=jnp.maximum(y.s, xb),
         wob=wob,
         tob=tob,
-        doc=d,
+        doc=model.n_blades * d,
         bit_speed=y.w[-1],
         bit_velocity=y.v[-1],
         rop=cut_rate(model, d, y.w[-1]),
@@ -271,6 +306,22 @@ def surface_channels(t, y: State, args):
         element_torque=0.5 * (torque + below_q),
         element_md=model.element_md(block, y.u),
     )
+    if model.motor is not None:
+        out.update(_motor_channels(model, drive, t, y, w_m, torque))
+    return out
+
+
+def _motor_channels(model: Model, drive, t, y, w_m, torque):
+    from . import motor as pdm
+
+    j, mp = model.motor.index, model.motor
+    q = flow_at(drive, t)
+    t_m = torque[j]
+    dp = pdm.differential_pressure(pdm.pumps_on(q), t_m, mp)
+    return dict(flow_rate=q, motor_torque=t_m, motor_speed=w_m, motor_dp=dp,
+                standpipe_pressure=pdm.standpipe_pressure(q, dp, mp.k_offbottom),
+                stator_speed=y.w[j - 1],
+                motor_stalled=(pdm.stalled(t_m, mp) & (q > 0)).astype(float))
 
 
 # -- construction -----------------------------------------------------------------------------
@@ -308,6 +359,7 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
                 mu_s_cased=0.25, mu_k_cased=0.20, mu_s_open=0.30, mu_k_open=0.25,
                 v_stribeck=0.05, v_reg=1e-3, c_bh_total=7500.0, c_bh_axial_total=None,
                 rayleigh_beta=2e-3, c_bit=0.0, doc_width=1e-6, omega_width=1e-2,
+                motor: MotorSpec | None = None, spp_coefficient=0.0,
                 block_weight=0.0, geometry_step=None) -> Model:
     """Discretise ``string`` in ``well`` into a :class:`Model`.
 
@@ -389,7 +441,30 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
         omega_width=omega_width, geo_md0=0.0, geo_step=step, geo_tangent=tang,
         md_top0=bit_depth - L_string, string_length=L_string, block_weight=block_weight,
         n_blades=int(string.bit.blades),
+        motor=_place_motor(string, el, motor, spp_coefficient),
     )
+
+
+def _place_motor(string: DrillString, el, spec, spp_coefficient):
+    """The motor sits at the bottom of the string's (single) ``motor`` component: the rotor
+    turns everything below it, which must be at least one element (the rotor / bit box)."""
+    motor_comps = [i for i, c in enumerate(string.components) if c.kind == "motor"]
+    if spec is None:
+        if motor_comps:
+            raise ValueError("string has a 'motor' component but build_model got no motor=: "
+                             "pass motor=MotorSpec(...) (jaxdrill.motor), or use a collar")
+        return None
+    if len(motor_comps) != 1:
+        raise ValueError("motor=: the string needs exactly one component of kind 'motor' (the "
+                         f"stator housing); found {len(motor_comps)}")
+    ci = motor_comps[0]
+    below = np.nonzero(el.component > ci)[0]
+    if below.size == 0:
+        raise ValueError("motor: add a component below the motor (the rotor / bit box, e.g. "
+                         "Component('other', length=1.0, od=..., id=...)); the rotor turns it")
+    if not spp_coefficient >= 0:
+        raise ValueError("spp_coefficient must be >= 0 [Pa s²/m⁶]")
+    return MotorParams.from_spec(spec, int(below[0]), spp_coefficient)
 
 
 def initial_state(model: Model, hole_depth=None, wob=0.0) -> State:
@@ -421,7 +496,8 @@ def initial_state(model: Model, hole_depth=None, wob=0.0) -> State:
     # on bottom with a load: the rock surface sits one elastic penetration above the bit
     s = jnp.where(wob > 0, bit0 - wob / k_wob, hole_depth)
     y = State(u=u, phi=jnp.zeros(model.n), v=jnp.zeros(model.n), w=jnp.zeros(model.n),
-              s=jnp.asarray(s, float))
+              s=jnp.asarray(s, float),
+              motor=None if model.motor is None else jnp.zeros(()))
     return y, model_md_top
 
 

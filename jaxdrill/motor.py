@@ -22,13 +22,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from .friction import smooth_relu
 from .units import to_si
 
-__all__ = ["MotorSpec", "rotor_speed", "differential_pressure", "stall_factor", "stalled",
+__all__ = ["MotorSpec", "MotorParams", "motor_speed_at", "solve_motor_speed", "pumps_on", "rotor_speed", "differential_pressure", "stall_factor", "stalled",
            "standpipe_pressure", "efficiency"]
 
 
@@ -106,7 +107,8 @@ def stall_factor(torque, stall_torque, width):
 
 def rotor_speed(flow, torque, spec: MotorSpec):
     """Rotor speed relative to the stator [rad/s] at flow [m³/s] and torque [N m]."""
-    droop = 1.0 + spec.c2 * torque + spec.c3 * torque**2
+    tp = smooth_relu(torque, spec.stall_width * 1e-3)  # an overrunning rotor (T < 0) runs free
+    droop = 1.0 + spec.c2 * tp + spec.c3 * tp**2
     return (spec.c1 * flow * jnp.maximum(droop, 0.0)
             * stall_factor(torque, spec.stall_torque, spec.stall_width))
 
@@ -118,8 +120,8 @@ def differential_pressure(flow_on, torque, spec: MotorSpec):
 
 
 def stalled(torque, spec: MotorSpec):
-    """True where the motor is stalled (rotor speed factor below 1 %)."""
-    return stall_factor(torque, spec.stall_torque, spec.stall_width) < 0.01
+    """True where the motor is stalled: the torque asked of it is at or past stall torque."""
+    return torque >= spec.stall_torque
 
 
 def standpipe_pressure(flow, dp_motor, k_offbottom):
@@ -130,3 +132,62 @@ def standpipe_pressure(flow, dp_motor, k_offbottom):
 def efficiency(torque, spec: MotorSpec):
     """Mechanical over hydraulic power, T ω_r / (ΔP Q), below stall."""
     return spec.c1 * (1.0 + spec.c2 * torque + spec.c3 * torque**2) / spec.c4
+
+
+def _f(x):
+    return jnp.asarray(x, dtype=float)
+
+
+class MotorParams(eqx.Module):
+    """A motor placed in a model: the datasheet coefficients as JAX arrays (fit, sweep, vmap)
+    and ``index``, the spring (element boundary) below the stator where the rotor turns."""
+
+    c1: jnp.ndarray = eqx.field(converter=_f)  # [rad/m³]
+    c2: jnp.ndarray = eqx.field(converter=_f)  # [1/(N m)]
+    c3: jnp.ndarray = eqx.field(converter=_f)  # [1/(N m)²]
+    c4: jnp.ndarray = eqx.field(converter=_f)  # [Pa/(N m)]
+    stall_torque: jnp.ndarray = eqx.field(converter=_f)  # [N m]
+    stall_width: jnp.ndarray = eqx.field(converter=_f)  # [N m]
+    dp_max: jnp.ndarray = eqx.field(converter=_f)  # [Pa]
+    k_offbottom: jnp.ndarray = eqx.field(converter=_f)  # SPP = k Q² + ΔP [Pa s²/m⁶]
+    index: int = eqx.field(static=True, default=0)
+
+    @classmethod
+    def from_spec(cls, spec: MotorSpec, index: int, k_offbottom: float = 0.0) -> MotorParams:
+        return cls(c1=spec.c1, c2=spec.c2, c3=spec.c3, c4=spec.c4,
+                   stall_torque=spec.stall_torque, stall_width=spec.stall_width,
+                   dp_max=spec.dp_max, k_offbottom=k_offbottom, index=int(index))
+
+
+def pumps_on(flow, q_eps=1e-9):
+    """0 with pumps off, ~1 at any working flow [m³/s] (q / (q + q_eps))."""
+    q = jnp.maximum(flow, 0.0)
+    return q / (q + q_eps)
+
+
+def solve_motor_speed(mp, flow, t0, a, iterations=60):
+    """ω_m with ω_m = ω_r(Q, t0 + a ω_m), a >= 0 [N m s/rad]: the rotor speed when the torque
+    it transmits itself depends on it (through the connection's damper and twist). Scalar and
+    monotone (dω_r/dT <= 0) with its root in [0, C1 Q]: bisection finds it robustly (Newton
+    alone cycles on the stall step); one Newton step from the bracketed root carries the
+    implicit-function derivative (the bisection itself is not differentiated)."""
+    def g(w):
+        return w - rotor_speed(flow, t0 + a * w, mp)
+
+    def bisect(_, lohi):
+        lo, hi = lohi
+        mid = 0.5 * (lo + hi)
+        up = g(mid) > 0
+        return jnp.where(up, lo, mid), jnp.where(up, mid, hi)
+
+    hi0 = mp.c1 * jnp.maximum(flow, 0.0) + 1e-12
+    lo, hi = jax.lax.fori_loop(0, iterations, bisect,
+                               jax.lax.stop_gradient((jnp.zeros(()), hi0)))
+    w = jax.lax.stop_gradient(0.5 * (lo + hi))
+    return w - g(w) / jax.grad(g)(w)
+
+
+def motor_speed_at(mp, flow, torque_elastic, c, dw):
+    """Rotor speed ω_m relative to the stator with the spring torque
+    T = T_el − c (Δω − ω_m) (Δω the elements' relative speed, c the connection's damper)."""
+    return solve_motor_speed(mp, flow, torque_elastic - c * dw, c)

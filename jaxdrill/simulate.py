@@ -31,12 +31,16 @@ CHANNEL_UNITS = {
     # with surface control (jaxdrill.control)
     "top_drive_torque": "N_m", "top_drive_speed_setpoint": "rad_per_s",
     "top_drive_integral": "N_m", "wob_estimate": "N",
+    # with a mud motor (jaxdrill.motor)
+    "flow_rate": "m3_per_s", "motor_torque": "N_m", "motor_speed": "rad_per_s",
+    "motor_dp": "Pa", "standpipe_pressure": "Pa", "stator_speed": "rad_per_s",
+    "motor_stalled": "1",
 }
 
 _MESSAGES = {
     "nonlinear_max_steps_reached": (
         "the semi-implicit Newton iteration did not converge in a step: reduce dt, raise "
-        "newton_iterations, or widen the friction regularisation v_reg"),
+        "max_iterations (SemiImplicit), or widen the friction regularisation v_reg"),
     "max_steps_reached": "the solver reached max_steps before t1: raise max_steps or dt",
     "nonfinite": "the state became NaN/inf: check the parameters (masses, stiffnesses > 0)",
 }
@@ -125,6 +129,9 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     if y0 is None:
         model, y0 = place(model, hole_depth, wob0)
     term, channels_fn, args = vector_field, surface_channels, (model, drive)
+    if control is not None and model.motor is not None:
+        raise ValueError("simulate: surface control with a mud motor is not available yet; "
+                         "use control=None (prescribed top drive) with a motor")
     if control is not None:
         from .control import controlled_channels, controlled_vector_field, wrap_initial_state
 

@@ -18,7 +18,9 @@ Jacobian of every term except the lagged normal force. The Jacobian is block tri
 and dampers couple neighbours), solved exactly by the block Thomas algorithm in a ``lax.scan``
 (O(N), constant compile time). A Newton update that would reverse the sliding direction of a
 component faster than the regularisation width lands it at zero instead: this keeps Newton out
-of the well-known overshoot cycle of sign-like functions when an element sticks.
+of the well-known overshoot cycle of sign-like functions when an element sticks. If that guarded
+iteration has not converged after half the iteration budget (a root far across zero: a motor
+stalling, the stator backing off), Newton restarts from the old velocities without the guard.
 
 The rock surface s is advanced afterwards with the exact solution of ds/dt = a (z_bit − s)
 for z_bit linear over the step (stable for any h, and exact in steady drilling: DOC = ROP/RPS
@@ -39,10 +41,13 @@ import jax
 import jax.numpy as jnp
 
 from .friction import contact_friction, smooth_relu
+from .motor import rotor_speed, solve_motor_speed
 from .model import (
     State,
     bit_forces,
     contact_forces,
+    flow_at,
+    motor_state,
     geometry,
     node_from_springs,
     normal_force,
@@ -93,7 +98,13 @@ def block_tridiagonal_solve(diag, lower, upper, rhs):
 
 
 def _system(model, drive, t0, t1, y0: State):
-    """The implicit equation of one step: (residual(x), jacobian(x), finish(x))."""
+    """The implicit equation of one step: (x0, wm0, newton_update(x, wm), finish(x, wm)).
+
+    x (N, 2) are the new velocities (v, ω); wm is the mud motor's rotor speed relative to the
+    stator over the step (a scalar; unused without a motor). The motor angle advances by the
+    implicit midpoint rule, θ₁ = θ₀ + h ω_m with ω_m = ω_r(Q, T(θ_mid)), T the spring torque below
+    the stator: one bordered row and column on the block-tridiagonal system, solved with two
+    block-Thomas solves (Sherman-Morrison style bordering)."""
     h = t1 - t0
     b0, b1 = drive.block_displacement(t0), drive.block_displacement(t1)
     a0, a1 = drive.rotation(t0), drive.rotation(t1)
@@ -101,6 +112,8 @@ def _system(model, drive, t0, t1, y0: State):
     v_td1, w_td1 = drive.block_velocity(t1), drive.rotary_speed(t1)
     db, da = b1 - b0, a1 - a0
     m, jz = model.mass, model.inertia
+    has_motor = model.motor is not None
+    flow1 = flow_at(drive, t1)
 
     # positions at the midpoint as functions of the unknown velocities
     def mid(x):
@@ -108,8 +121,14 @@ def _system(model, drive, t0, t1, y0: State):
         phi = y0.phi + 0.25 * h * (y0.w + x[:, 1]) - 0.5 * da
         return u, phi
 
+    def theta_mid(wm):
+        return y0.motor + 0.5 * h * wm if has_motor else None
+
     # lagged quantities at the predicted midpoint: geometry, normal force
     x0 = jnp.stack([y0.v, y0.w], axis=-1)
+    # initial motor speed: the motor law at the start of the step (not 0: a Newton start far
+    # from the root makes the bit's friction-like TOB law flip sign)
+    wm0 = motor_state(model, drive, t0, y0)[0] if has_motor else jnp.zeros(())
     u_p, phi_p = mid(x0)
     geo = geometry(model, bm, u_p)
     t_el_p, _ = spring_elastic(model, u_p, phi_p)
@@ -124,17 +143,21 @@ def _system(model, drive, t0, t1, y0: State):
         wob, tob, _, _ = bit_forces(model, y0.s, xb, vb, wb)
         return -wob, -tob
 
-    def residual(x):
+    def residual(x, wm):
         u, phi = mid(x)
         v, w = x[:, 0], x[:, 1]
-        t_el, q_el = spring_elastic(model, u, phi)
-        t_d, q_d = spring_damping(model, v, w, v_td1, w_td1)
+        t_el, q_el = spring_elastic(model, u, phi, theta_mid(wm))
+        t_d, q_d = spring_damping(model, v, w, v_td1, w_td1, wm if has_motor else None)
         fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
         ca, cq = contact_forces(model, geo, fn, v, w)
         ba, bq = bit(v[-1], w[-1])
         fa = (fa + gravity + ca).at[-1].add(ba)
         fq = (fq + cq).at[-1].add(bq)
-        return jnp.stack([m * (v - y0.v) - h * fa, jz * (w - y0.w) - h * fq], axis=-1)
+        res = jnp.stack([m * (v - y0.v) - h * fa, jz * (w - y0.w) - h * fq], axis=-1)
+        if not has_motor:
+            return res, jnp.zeros(()), jnp.zeros(())
+        t_motor = q_el[model.motor.index] + q_d[model.motor.index]
+        return res, wm - rotor_speed(flow1, t_motor, model.motor), t_motor
 
     # constant parts of the Newton matrix: mass, springs (through the midpoint), dampers
     ka, kt = model.k_axial, model.k_torsion
@@ -154,17 +177,41 @@ def _system(model, drive, t0, t1, y0: State):
         contact_forces_one(model, geo, fn, v, w, i)), argnums=(0, 1)))
     jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
     idx = jnp.arange(model.n)
+    sg = jax.lax.stop_gradient
 
-    def newton_update(x):
-        res = residual(x)
+    def motor_speed(x):
+        """ω_m solving ω = ω_r(Q, T0 + a ω) exactly for the given velocities x (see
+        ``jaxdrill.motor.solve_motor_speed``)."""
+        j = model.motor.index
+        u, phi = mid(x)
+        _, q_el = spring_elastic(model, u, phi, theta_mid(0.0))
+        _, q_d = spring_damping(model, x[:, 0], x[:, 1], v_td1, w_td1, 0.0)
+        return solve_motor_speed(model.motor, flow1, q_el[j] + q_d[j],
+                                 kt[j] * 0.5 * h + ct_[j])
+
+    def newton_update(x, wm_in):
+        wm = motor_speed(x) if has_motor else wm_in
+        res, r_m, t_motor = residual(x, wm)
         jl = jac_local(x[:, 0], x[:, 1], idx)
         jloc = jnp.stack([jl[0], jl[1]], axis=-1)  # (N, force, velocity)
         jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
-        a = jax.lax.stop_gradient(base - h * jloc)
-        return block_tridiagonal_solve(a, jax.lax.stop_gradient(lower),
-                                       jax.lax.stop_gradient(upper), -res)
+        a, lo, up = sg(base - h * jloc), sg(lower), sg(upper)
+        if not has_motor:
+            return block_tridiagonal_solve(a, lo, up, -res), jnp.zeros(())
+        j = model.motor.index
+        fp = sg(jax.grad(rotor_speed, argnums=1)(flow1, t_motor, model.motor))  # dω_r/dT
+        dt_dwm = sg(kt[j] * 0.5 * h + ct_[j])  # ∂T/∂ω_m
+        e = sg(kt[j] * 0.25 * h + ct_[j])  # −∂T/∂ω_j = ∂T/∂ω_{j-1}
+        col = jnp.zeros((model.n, 2)).at[j, 1].add(-h * dt_dwm).at[j - 1, 1].add(h * dt_dwm)
+        row = jnp.zeros((model.n, 2)).at[j, 1].add(fp * e).at[j - 1, 1].add(-fp * e)
+        corner = 1.0 - fp * dt_dwm
+        y1 = block_tridiagonal_solve(a, lo, up, -res)
+        y2 = block_tridiagonal_solve(a, lo, up, col)
+        dwm = (-r_m - jnp.sum(row * y1)) / (corner - jnp.sum(row * y2))
+        # returned as the change from the caller's wm (the motor speed is re-solved each time)
+        return y1 - y2 * dwm, wm + dwm - wm_in
 
-    def finish(x):
+    def finish(x, wm):
         v1, w1 = x[:, 0], x[:, 1]
         u1 = y0.u + 0.5 * h * (y0.v + v1) - db
         phi1 = y0.phi + 0.5 * h * (y0.w + w1) - da
@@ -176,12 +223,13 @@ def _system(model, drive, t0, t1, y0: State):
         vel = (xb1 - xb0) / h
         ds = (xb0 - y0.s) * decay + vel * (h - decay / rate)
         s1 = y0.s + smooth_relu(ds, model.doc_width * decay)
-        return State(u=u1, phi=phi1, v=v1, w=w1, s=s1)
+        motor = y0.motor + h * wm if has_motor else None
+        return State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
 
-    return x0, newton_update, finish
+    return x0, wm0, newton_update, finish
 
 
-def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=20, rtol=1e-6,
+def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=30, rtol=1e-6,
                        atol=1e-8):
     """One step of the scheme described in the module docstring.
 
@@ -195,32 +243,42 @@ def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=20, rtol=
     converged when err <= 1; inf when the state is not finite).
     """
     const = jax.lax.stop_gradient((model, drive, t0, t1, y0))
-    x0, update_c, _ = _system(*const)
+    x0, wm0, update_c, _ = _system(*const)
     r = jax.lax.stop_gradient(model.contact_radius)
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
     guard = jax.lax.stop_gradient(guard)
+    r_min = jnp.min(r)
 
-    def err_of(x, dx):
+    def err_of(x, dx, wm, dwm):
         scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r)
-        return jnp.max(jnp.abs(dx) / scale)
+        e_m = jnp.abs(dwm) / (atol / r_min + rtol * jnp.abs(wm))
+        return jnp.maximum(jnp.max(jnp.abs(dx) / scale), e_m)
+
+    # Newton with the sign guard first; if that has not converged after half the budget
+    # (a true root far across zero, e.g. a stalling motor), restart from x0 without the guard
+    switch = max_iterations // 2
 
     def cond(c):
-        k, _, err = c
+        k, _, _, err = c
         return (k < max_iterations) & (err > 1.0)
 
     def body(c):
-        k, x, _ = c
-        x_new = x + update_c(x)
-        flip = (x * x_new < 0) & (jnp.abs(x) > guard)
+        k, x, wm, err = c
+        restart = (k == switch) & (err > 1.0)
+        x = jnp.where(restart, x0, x)
+        wm = jnp.where(restart, wm0, wm)
+        dx, dwm = update_c(x, wm)
+        x_new = x + dx
+        flip = (x * x_new < 0) & (jnp.abs(x) > guard) & (k < switch)
         x_new = jnp.where(flip, 0.0, x_new)
-        return k + 1, x_new, err_of(x_new, x_new - x)
+        return k + 1, x_new, wm + dwm, err_of(x_new, x_new - x, wm + dwm, dwm)
 
-    _, x_star, err = jax.lax.while_loop(cond, body, (0, x0, jnp.inf))
-    x_star = jax.lax.stop_gradient(x_star)
-    _, update, finish = _system(model, drive, t0, t1, y0)
-    x1 = x_star + update(x_star)  # differentiable, and one more (quadratic) Newton update
-    y1 = finish(x1)
-    finite = jnp.all(jnp.isfinite(x1)) & jnp.isfinite(y1.s)
+    _, x_star, wm_star, err = jax.lax.while_loop(cond, body, (0, x0, wm0, jnp.inf))
+    x_star, wm_star = jax.lax.stop_gradient((x_star, wm_star))
+    _, _, update, finish = _system(model, drive, t0, t1, y0)
+    dx, dwm = update(x_star, wm_star)  # differentiable, and one more (quadratic) update
+    y1 = finish(x_star + dx, wm_star + dwm)
+    finite = jnp.all(jnp.isfinite(y1.v)) & jnp.all(jnp.isfinite(y1.w)) & jnp.isfinite(y1.s)
     return y1, jnp.where(finite, err, jnp.inf)
 
 
@@ -241,7 +299,7 @@ class SemiImplicit(diffrax.AbstractSolver):
     for dense output of other solvers).
     """
 
-    max_iterations: int = eqx.field(static=True, default=20)
+    max_iterations: int = eqx.field(static=True, default=30)
     rtol: float = eqx.field(static=True, default=1e-6)
     atol: float = eqx.field(static=True, default=1e-8)
 
