@@ -9,7 +9,10 @@ field path (``string.component[2].id_in``) and the fix.
 
 Sections: ``[scenario]``, ``[run]``, ``[well]`` (+ ``[well.survey]``), ``[rig]``,
 ``[[string.component]]`` (top to bottom), ``[bit]``, ``[friction]``, ``[damping]``, ``[rock]``
-(+ ``[rock.formation]``), ``[[phase]]`` or ``[drive]`` (a measured drive log).
+(+ ``[rock.formation]``), ``[motor]`` (a mud motor: its datasheet; the string then holds one
+``kind = "motor"`` component, the stator housing, and the rotor / bit box below it), ``[[phase]]``
+or ``[drive]`` (a measured drive log). Phase pump flows are checked against the motor's
+datasheet flow range.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from . import units
 from .bit import Formation
 from .drive import OPERATIONS, Drive, Phase, from_log, from_phases
 from .model import Model, Well, build_model
+from .motor import MotorSpec
 from .string import KINDS, Bit, Component, DrillString
 from .trajectory import Survey, build_hold_survey
 
@@ -105,7 +109,8 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
         Field("step", "length", "station spacing in the build", 30.0, ">0"),
     ),
     "string.component": (
-        Field("kind", "str", "component kind", choices=tuple(k for k in KINDS if k != "other")),
+        Field("kind", "str", "component kind (\"motor\": the stator housing of the [motor]; "
+              "\"other\": e.g. the rotor / bit box below it)", choices=KINDS),
         Field("name", "str", "label for tables and plots", ""),
         Field("length", "length", "total length of the component", check=">0"),
         Field("od", "length", "body outer diameter", check=">0"),
@@ -181,6 +186,29 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
         Field("rocking_amplitude", "angular_velocity", "pipe-rocking sine amplitude on the "
               "rotary speed", 0.0, ">=0"),
         Field("rocking_period", "time", "pipe-rocking period", 20.0, ">0"),
+        Field("flow", "flow_rate", "pump flow rate through the motor at the end of the flow "
+              "ramp (0: pumps off); within the [motor] datasheet range", 0.0, ">=0"),
+        Field("flow_ramp", "time", "linear ramp of the flow from the previous phase's value; "
+              "default: the phase's ramp", check=">=0"),
+    ),
+    "motor": (
+        Field("rev_per_gal", "number", "rotor revolutions per US gallon (datasheet RPG; C1)",
+              check=">0"),
+        Field("flow_min", "flow_rate", "lowest datasheet flow rate", check=">=0"),
+        Field("flow_max", "flow_rate", "highest datasheet flow rate", check=">0"),
+        Field("flow_range", "flow_rate", "datasheet flow range as [min, max] (instead of "
+              "flow_min and flow_max)", array=True, check=">=0"),
+        Field("max_differential_pressure", "pressure", "maximum operating (stall) differential "
+              "pressure", check=">0"),
+        Field("stall_torque", "torque", "torque at the maximum differential pressure",
+              check=">0"),
+        Field("c2", "number", "linear droop of the speed curve, C2 [1/(N m)], <= 0", 0.0),
+        Field("c3", "number", "quadratic droop of the speed curve, C3 [1/(N m)²], <= 0", 0.0),
+        Field("stall_width", "torque", "smoothing width of the stall transition; default 2 % "
+              "of the stall torque", check=">0"),
+        Field("spp_coefficient", "pressure_per_flow2", "off-bottom standpipe-pressure "
+              "coefficient k of SPP = k Q² + motor ΔP (e.g. spp_coefficient_psi_per_gpm2)",
+              0.0, ">=0"),
     ),
     "drive": (
         Field("log", "str", "CSV relative to the TOML file: time_<unit>, rotary_speed_<unit> "
@@ -191,7 +219,7 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
 # sub-tables allowed inside a section (they have their own schema entries)
 _SUBTABLES = {"well": ("survey",), "well.survey": ("build_hold",), "rock": ("formation",)}
 _TOP = ("scenario", "run", "rig", "well", "string", "bit", "friction", "damping", "rock",
-        "phase", "drive")
+        "motor", "phase", "drive")
 
 
 def _unit_names(dim):
@@ -477,8 +505,75 @@ def _phases(lst, path="phase") -> tuple[Phase, ...]:
                                     "a signed block_velocity instead")
             v = p["speed"] * sign
         out.append(_reraise(where, Phase, p["operation"], p["duration"], v, p["rotary_speed"],
-                            p["ramp"], p["rocking_amplitude"], p["rocking_period"], p["name"]))
+                            p["ramp"], p["rocking_amplitude"], p["rocking_period"], p["name"],
+                            flow=p["flow"], flow_ramp=p["flow_ramp"]))
     return tuple(out)
+
+
+def _motor(data: dict, string: DrillString, phases) -> tuple:
+    """(MotorSpec or None, spp coefficient [Pa s²/m⁶]) from [motor], checked against the string
+    (one ``motor`` component with something below it) and the phases' pump flows."""
+    comps = string.components
+    at = [i for i, c in enumerate(comps) if c.kind == "motor"]
+    flows = [(i, p) for i, p in enumerate(phases) if p.flow > 0]
+    if "motor" not in data:
+        if at:
+            raise ScenarioError(f"string.component[{at[0]}].kind: a 'motor' component needs a "
+                                "[motor] section (rev_per_gal, flow_range_gpm, "
+                                "max_differential_pressure_psi, stall_torque_ft_lbf); or use "
+                                "kind = \"collar\"")
+        if flows:
+            i, _ = flows[0]
+            raise ScenarioError(f"phase[{i}].flow: a pump flow needs a mud motor in the string "
+                                "(a [motor] section and a kind = \"motor\" component)")
+        return None, 0.0
+    m = parse_table(data["motor"], "motor", "motor")
+    for k in ("rev_per_gal", "max_differential_pressure", "stall_torque"):
+        if m[k] is None:
+            f = _field("motor", k)
+            raise ScenarioError(f"motor.{k}: missing; the datasheet needs rev_per_gal, the flow "
+                                "range, max_differential_pressure and stall_torque (e.g. "
+                                f"{field_keys(f)[0] if f.dim not in _PLAIN else k} = ...)")
+    if m["flow_range"] is not None:
+        if m["flow_min"] is not None or m["flow_max"] is not None:
+            raise ScenarioError("motor.flow_range: give flow_range or flow_min/flow_max, not "
+                                "both")
+        if len(m["flow_range"]) != 2:
+            raise ScenarioError("motor.flow_range: give two values, [min, max] (e.g. "
+                                "flow_range_gpm = [300, 600])")
+        m["flow_min"], m["flow_max"] = (float(x) for x in m["flow_range"])
+    if m["flow_min"] is None or m["flow_max"] is None:
+        raise ScenarioError("motor.flow_range: missing; give flow_range_gpm = [min, max] or "
+                            "flow_min_gpm and flow_max_gpm")
+    if not m["flow_min"] < m["flow_max"]:
+        raise ScenarioError("motor.flow_max: must be larger than flow_min")
+    for k in ("c2", "c3"):
+        if m[k] > 0:
+            raise ScenarioError(f"motor.{k}: must be <= 0 (the motor slows as torque rises), "
+                                f"got {m[k]!r}")
+    gal = units.to_si(1.0, "gpm") * 60.0
+    spec = _reraise("motor", MotorSpec, c1=2 * math.pi * m["rev_per_gal"] / gal,
+                    flow_min=m["flow_min"], flow_max=m["flow_max"],
+                    dp_max=m["max_differential_pressure"], stall_torque=m["stall_torque"],
+                    c2=m["c2"], c3=m["c3"], stall_width=m["stall_width"])
+    if len(at) != 1:
+        raise ScenarioError(f"string.component: [motor] needs exactly one component with kind = "
+                            f"\"motor\" (the stator housing); found {len(at)}")
+    if at[0] == len(comps) - 1:
+        raise ScenarioError(f"string.component[{at[0]}]: add a component below the motor (the "
+                            "rotor / bit box, kind = \"other\", e.g. length_m = 4, od_in = "
+                            "3.5, id_in = 0, mu_s = 0, mu_k = 0); the rotor turns it")
+    for i, p in flows:
+        try:
+            spec.check_flow(p.flow)
+        except ValueError:
+            gpm = units.to_si(1.0, "gpm")
+            raise ScenarioError(
+                f"phase[{i}].flow ({p.name or p.operation!r}): {p.flow / gpm:.1f} gpm is "
+                f"outside the motor's datasheet range {spec.flow_min / gpm:.0f}..."
+                f"{spec.flow_max / gpm:.0f} gpm (motor.flow_range); change the pump schedule "
+                "or the motor (0 = pumps off is allowed)") from None
+    return spec, m["spp_coefficient"]
 
 
 def _drive_log(tbl, base: Path) -> Drive:
@@ -670,6 +765,9 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
         raise ScenarioError("phase: missing; give the surface drive as [[phase]] tables "
                             "(operation, duration_s, ...) or a [drive] log")
 
+    spec, spp_k = _motor(data, string, phases)
+    if spec is not None:
+        kw.update(motor=spec, spp_coefficient=spp_k)
     model = _reraise("model", build_model, string, well, element_length=run["element_length"],
                      bit_depth=run["bit_depth"], mu_s_cased=fr["mu_s_cased"],
                      mu_k_cased=fr["mu_k_cased"], mu_s_open=fr["mu_s_open"],

@@ -93,6 +93,10 @@ UNITS: dict[str, tuple[str, float, float]] = {
     "m3_per_min": ("flow_rate", 1.0 / 60.0, 0.0),
     "L_per_min": ("flow_rate", 1e-3 / 60.0, 0.0),
     "gpm": ("flow_rate", _GAL / 60.0, 0.0),
+    # off-bottom standpipe-pressure coefficient k of SPP = k Q² (pressure per flow squared)
+    "Pa_s2_per_m6": ("pressure_per_flow2", 1.0, 0.0),
+    "psi_per_gpm2": ("pressure_per_flow2", _PSI / (_GAL / 60.0) ** 2, 0.0),
+    "bar_per_L_per_min2": ("pressure_per_flow2", 1e5 / (1e-3 / 60.0) ** 2, 0.0),
     # dogleg severity
     "rad_per_m": ("curvature", 1.0, 0.0),
     "deg_per_30m": ("curvature", math.pi / 180.0 / 30.0, 0.0),
