@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "build_parser", "summarise", "summarise_twodof", "TWODOF_UNITS"]
+__all__ = ["main", "build_parser", "summarise", "motor_summary", "summarise_twodof",
+           "TWODOF_UNITS"]
 
 _RPM = 60.0 / (2.0 * math.pi)
 
@@ -133,7 +134,51 @@ def summarise(res, drive, scenario=None) -> dict:
         "phases": phases,
         "num_steps": int(np.asarray(res.stats.get("num_steps", 0))),
     }
+    if "motor_dp" in ch:
+        out["motor"] = motor_summary(t, ch)
     return out
+
+
+def _runs(t, flag):
+    """(start, duration) of each run of True in ``flag`` on the grid ``t``."""
+    f = np.concatenate([[False], np.asarray(flag, bool), [False]])
+    d = np.diff(f.astype(int))
+    a, b = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return [(float(t[i]), float(t[j - 1] - t[i]) + dt) for i, j in zip(a, b)]
+
+
+def motor_summary(t, ch, backoff_rpm=-1.0) -> dict:
+    """Mud-motor numbers of a result: max differential pressure and SPP, stall (first time,
+    total and first-episode duration, count), rotor speed range, and back-off of the string at
+    the motor (stator speed below ``backoff_rpm``: first time and total time). SI, psi where
+    named so."""
+    from .units import from_si
+
+    t = np.asarray(t)
+    dp, spp = np.asarray(ch["motor_dp"]), np.asarray(ch["standpipe_pressure"])
+    stall = _runs(t, np.asarray(ch["motor_stalled"]) > 0.5)
+    st_rpm = np.asarray(ch["stator_speed"]) * _RPM
+    back = _runs(t, st_rpm < backoff_rpm)
+    k = int(np.argmax(dp))
+    return {
+        "max_flow_gpm": float(from_si(float(np.max(ch["flow_rate"])), "gpm")),
+        "max_motor_dp_Pa": float(dp[k]), "max_motor_dp_psi": float(from_si(float(dp[k]), "psi")),
+        "max_motor_dp_time_s": float(t[k]),
+        "max_spp_Pa": float(np.max(spp)), "max_spp_psi": float(from_si(float(np.max(spp)), "psi")),
+        "max_motor_torque_N_m": float(np.max(ch["motor_torque"])),
+        "max_rotor_rpm": float(np.max(ch["motor_speed"]) * _RPM),
+        "stalled": bool(stall),
+        "first_stall_s": stall[0][0] if stall else None,
+        "first_stall_duration_s": stall[0][1] if stall else None,
+        "stall_time_s": float(sum(d for _, d in stall)),
+        "stall_count": len(stall),
+        "min_stator_rpm": float(np.min(st_rpm)),
+        "min_stator_rpm_time_s": float(t[int(np.argmin(st_rpm))]),
+        "backoff_threshold_rpm": float(backoff_rpm),
+        "first_backoff_s": back[0][0] if back else None,
+        "backoff_time_s": float(sum(d for _, d in back)),
+    }
 
 
 def _simulate(args) -> int:
@@ -174,8 +219,15 @@ def _simulate(args) -> int:
     if not args.no_plots:
         labels = element_labels(sc.string, sc.run.element_length)
         written += save_standard_plots(res, out, sc.drive, name=sc.name, labels=labels)
+    mot = ""
+    if "motor" in summary:
+        m = summary["motor"]
+        mot = (f"motor: max dP {m['max_motor_dp_psi']:.0f} psi, SPP {m['max_spp_psi']:.0f} psi, "
+               + (f"stall at {m['first_stall_s']:.1f} s for {m['first_stall_duration_s']:.1f} s"
+                  if m["stalled"] else "no stall")
+               + f", min stator {m['min_stator_rpm']:.1f} rpm; ")
     print(f"jaxdrill: {sc.name}: {summary['duration_s']:.1f} s simulated in {wall:.1f} s; "
-          f"wrote {', '.join(str(p) for p in written)}")
+          f"{mot}wrote {', '.join(str(p) for p in written)}")
     return 0
 
 

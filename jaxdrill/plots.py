@@ -13,8 +13,8 @@ import numpy as np
 
 from .units import from_si
 
-__all__ = ["surface_figure", "downhole_figure", "elements_figure", "save_standard_plots",
-           "twodof_figure", "save_twodof_plot"]
+__all__ = ["surface_figure", "downhole_figure", "elements_figure", "motor_figure",
+           "save_standard_plots", "twodof_figure", "save_twodof_plot"]
 
 
 def _plt():
@@ -106,6 +106,31 @@ def elements_figure(res, drive=None, title="elements", labels=None):
     return fig
 
 
+def motor_figure(res, drive=None, title="mud motor"):
+    """Pump flow [gpm], motor differential pressure and standpipe pressure [psi], motor torque
+    [kft·lbf], and rotor (relative to the stator), stator, bit and top-drive speeds [rpm]; the
+    stall flag shades the stalled intervals."""
+    c = res.channels
+    rpm = lambda k: from_si(np.asarray(c[k]), "rpm")  # noqa: E731
+    panels = [
+        ("flow [gpm]", [("", from_si(np.asarray(c["flow_rate"]), "gpm"))]),
+        ("pressure [psi]", [("motor ΔP", from_si(np.asarray(c["motor_dp"]), "psi")),
+                            ("SPP", from_si(np.asarray(c["standpipe_pressure"]), "psi"))]),
+        ("motor torque [kft·lbf]", [("", from_si(np.asarray(c["motor_torque"]), "kft_lbf"))]),
+        ("speed [rpm]", [("rotor (rel. stator)", rpm("motor_speed")),
+                         ("stator", rpm("stator_speed")), ("bit", rpm("bit_speed")),
+                         ("top drive", rpm("top_drive_speed"))]),
+    ]
+    fig = _grid(panels, title, res, drive)
+    t = np.asarray(res.ts)
+    st = np.asarray(c["motor_stalled"]) > 0.5
+    if st.any():
+        for ax in fig.axes:
+            ax.fill_between(t, 0, 1, where=st, color="r", alpha=0.12,
+                            transform=ax.get_xaxis_transform(), label="_stall")
+    return fig
+
+
 def element_labels(string, element_length=None) -> list[str]:
     """'DP 1/3', 'HWDP', ... for the elements of a :class:`jaxdrill.DrillString`."""
     el = string.elements(element_length)
@@ -119,7 +144,8 @@ def element_labels(string, element_length=None) -> list[str]:
 
 
 def save_standard_plots(res, out_dir, drive=None, name="", labels=None) -> list[Path]:
-    """Write surface.png, downhole.png and elements.png to ``out_dir``; returns the paths."""
+    """Write surface.png, downhole.png and elements.png (and motor.png when the result has motor
+    channels) to ``out_dir``; returns the paths."""
     plt = _plt()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -131,6 +157,12 @@ def save_standard_plots(res, out_dir, drive=None, name="", labels=None) -> list[
         kw = {"labels": labels} if fn is elements_figure else {}
         fig = fn(res, drive, title=prefix + title, **kw)
         p = out_dir / fname
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    if "motor_dp" in res.channels:
+        fig = motor_figure(res, drive, title=prefix + "mud motor")
+        p = out_dir / "motor.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
