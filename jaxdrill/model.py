@@ -28,7 +28,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -55,7 +54,7 @@ class State(NamedTuple):
     phi: jnp.ndarray  # twist relative to the top drive [rad], (N,)
     v: jnp.ndarray  # axial velocity [m/s], (N,)
     w: jnp.ndarray  # rotary speed [rad/s], (N,)
-    s: jnp.ndarray  # rock surface under the bit [m MD], ()
+    s: jnp.ndarray  # rock surface under the bit [m MD]: () or (cells,) with surface_cells > 1
     motor: jnp.ndarray | None = None  # mud-motor rotor angle relative to the stator [rad], ()
 
 
@@ -111,6 +110,7 @@ class Model(eqx.Module):
     block_weight: jnp.ndarray = eqx.field(converter=_f)  # added to the hookload output [N]
     n_blades: int = eqx.field(static=True, default=1)
     motor: MotorParams | None = None  # a PDM in the BHA (jaxdrill.motor), or none
+    surface_cells: int = eqx.field(static=True, default=1)  # rock-surface transport cells
 
     @property
     def n(self) -> int:
@@ -231,11 +231,17 @@ def contact_forces(model: Model, geo: Geometry, fn, v, w):
     return fa, torque
 
 
+def surface_ahead(model: Model, s):
+    """The rock surface the next blade meets [m MD] (the last transport cell)."""
+    return s if model.surface_cells == 1 else s[-1]
+
+
 def bit_forces(model: Model, s, bit_depth, v_bit, w_bit):
     """(WOB [N], TOB [N m], cut per blade d [m], elastic WOB per metre of d [N/m]) at the bit.
 
     With n_b blades the depth of cut per revolution is n_b d (the seed's DOC), so the cutting
     forces are k_WOB n_b d and k_TQ n_b d."""
+    s = surface_ahead(model, s)
     k_wob, k_tq = model.rock(jnp.maximum(s, bit_depth))
     nb = model.n_blades
     wob, tob, d = bitlaw.bit_reaction(bit_depth - s, v_bit, w_bit, nb * k_wob, nb * k_tq,
@@ -244,8 +250,25 @@ def bit_forces(model: Model, s, bit_depth, v_bit, w_bit):
 
 
 def cut_rate(model: Model, d, w_bit):
-    """ds/dt: the rock surface follows the bit, n_b d per revolution forwards (m/s)."""
+    """Rate of penetration [m/s]: n_b d per revolution forwards."""
     return model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi) * d
+
+
+def surface_rate(model: Model, s, d, w_bit):
+    """ds/dt of the rock-surface state.
+
+    One cell: ds/dt = n_b ω⁺ d / 2π. With M cells the surface between two blades is carried
+    by upwind transport in the bit's frame, ∂s/∂t + ω ∂s/∂ψ = 0 over the gap ψ ∈ [0, 2π/n_b)
+    (Aarsnes & Detournay 2019 carry the surface as such a transport state), each cell relaxing
+    to its upstream neighbour at a = M n_b ω⁺ / 2π; the blade writes the cut surface
+    s_ahead + d into the first cell. M = 1 is the first-order model above; as M grows the
+    chain tends to the pure delay of Richard, Germay & Detournay (2007), d(t) = z(t) − z(t − t_N),
+    t_N the time to turn 2π / n_b. Steady DOC = ROP / RPS holds for any M."""
+    if model.surface_cells == 1:
+        return cut_rate(model, d, w_bit)
+    a = model.surface_cells * model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi)
+    upstream = jnp.concatenate([jnp.reshape(s[-1] + d, (1,)), s[:-1]])
+    return a * (upstream - s)
 
 
 def vector_field(t, y: State, args):
@@ -267,7 +290,7 @@ def vector_field(t, y: State, args):
     fa = fa.at[-1].add(-wob)
     fq = fq.at[-1].add(-tob)
     return State(u=y.v - v_td, phi=y.w - w_td, v=fa / model.mass, w=fq / model.inertia,
-                 s=cut_rate(model, d, y.w[-1]), motor=w_m)
+                 s=surface_rate(model, y.s, d, y.w[-1]), motor=w_m)
 
 
 def surface_channels(t, y: State, args):
@@ -293,7 +316,7 @@ def surface_channels(t, y: State, args):
         block_position=block,
         top_drive_angle=drive.rotation(t),
         bit_depth=xb,
-        hole_depth=jnp.maximum(y.s, xb),
+        hole_depth=jnp.maximum(jnp.max(y.s), xb),
         wob=wob,
         tob=tob,
         doc=model.n_blades * d,
@@ -359,7 +382,7 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
                 mu_s_cased=0.25, mu_k_cased=0.20, mu_s_open=0.30, mu_k_open=0.25,
                 v_stribeck=0.05, v_reg=1e-3, c_bh_total=7500.0, c_bh_axial_total=None,
                 rayleigh_beta=2e-3, c_bit=0.0, doc_width=1e-6, omega_width=1e-2,
-                motor: MotorSpec | None = None, spp_coefficient=0.0,
+                motor: MotorSpec | None = None, spp_coefficient=0.0, surface_cells=1,
                 block_weight=0.0, geometry_step=None) -> Model:
     """Discretise ``string`` in ``well`` into a :class:`Model`.
 
@@ -396,7 +419,8 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
     c_t = np.zeros(n)
     for k in present:
         sel = np.array([kk == k for kk in kinds])
-        c_t[sel] = c_bh_total * DAMPING_SHARES[k] / share_sum * el.length[sel] / el.length[sel].sum()
+        share = c_bh_total * DAMPING_SHARES[k] / share_sum
+        c_t[sel] = share * el.length[sel] / el.length[sel].sum()
     d_c = el.contact_diameter
     dh = well.hole_diameter
     if c_bh_axial_total is None:
@@ -442,7 +466,15 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
         md_top0=bit_depth - L_string, string_length=L_string, block_weight=block_weight,
         n_blades=int(string.bit.blades),
         motor=_place_motor(string, el, motor, spp_coefficient),
+        surface_cells=_cells(surface_cells),
     )
+
+
+def _cells(m):
+    if int(m) != m or m < 1:
+        raise ValueError("surface_cells must be a positive integer (1: first-order surface "
+                         "model; more: transport of the surface between blades)")
+    return int(m)
 
 
 def _place_motor(string: DrillString, el, spec, spp_coefficient):
@@ -496,7 +528,8 @@ def initial_state(model: Model, hole_depth=None, wob=0.0) -> State:
     # on bottom with a load: the rock surface sits one elastic penetration above the bit
     s = jnp.where(wob > 0, bit0 - wob / k_wob, hole_depth)
     y = State(u=u, phi=jnp.zeros(model.n), v=jnp.zeros(model.n), w=jnp.zeros(model.n),
-              s=jnp.asarray(s, float),
+              s=jnp.asarray(s, float) if model.surface_cells == 1
+              else jnp.full(model.surface_cells, s, dtype=float),
               motor=None if model.motor is None else jnp.zeros(()))
     return y, model_md_top
 

@@ -29,7 +29,8 @@ import jax.numpy as jnp
 from .friction import smooth_relu
 from .units import to_si
 
-__all__ = ["MotorSpec", "MotorParams", "motor_speed_at", "solve_motor_speed", "pumps_on", "rotor_speed", "differential_pressure", "stall_factor", "stalled",
+__all__ = ["MotorSpec", "MotorParams", "motor_speed_at", "solve_motor_speed", "pumps_on",
+           "rotor_speed", "differential_pressure", "stall_factor", "stalled",
            "standpipe_pressure", "efficiency"]
 
 

@@ -41,19 +41,19 @@ import jax
 import jax.numpy as jnp
 
 from .friction import contact_friction, smooth_relu
-from .motor import rotor_speed, solve_motor_speed
 from .model import (
     State,
     bit_forces,
     contact_forces,
     flow_at,
-    motor_state,
     geometry,
+    motor_state,
     node_from_springs,
     normal_force,
     spring_damping,
     spring_elastic,
 )
+from .motor import rotor_speed, solve_motor_speed
 
 __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
 
@@ -215,14 +215,27 @@ def _system(model, drive, t0, t1, y0: State):
         v1, w1 = x[:, 0], x[:, 1]
         u1 = y0.u + 0.5 * h * (y0.v + v1) - db
         phi1 = y0.phi + 0.5 * h * (y0.w + w1) - da
-        # rock surface: exact solution of ds/dt = a (z_bit − s) with z_bit linear in the step
         xb0 = model.md_top0 + b0 + model.string_length + y0.u[-1]
         xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
         rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
-        decay = -jnp.expm1(-rate * h)  # 1 − exp(−a h)
-        vel = (xb1 - xb0) / h
-        ds = (xb0 - y0.s) * decay + vel * (h - decay / rate)
-        s1 = y0.s + smooth_relu(ds, model.doc_width * decay)
+        if model.surface_cells == 1:
+            # rock surface: exact solution of ds/dt = a (z_bit − s), z_bit linear in the step
+            decay = -jnp.expm1(-rate * h)  # 1 − exp(−a h)
+            vel = (xb1 - xb0) / h
+            ds = (xb0 - y0.s) * decay + vel * (h - decay / rate)
+            s1 = y0.s + smooth_relu(ds, model.doc_width * decay)
+        else:
+            # transport cells by backward Euler (a linear recurrence along the cells); the
+            # blade writes the cut surface into the first cell
+            ah = model.surface_cells * rate * h
+            ahead = y0.s[-1]
+            inflow = ahead + smooth_relu(xb1 - ahead, model.doc_width)
+
+            def cell(up, s_old):
+                s_new = (s_old + ah * up) / (1.0 + ah)
+                return s_new, s_new
+
+            _, s1 = jax.lax.scan(cell, inflow, y0.s)
         motor = y0.motor + h * wm if has_motor else None
         return State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
 
@@ -278,7 +291,7 @@ def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=30, rtol=
     _, _, update, finish = _system(model, drive, t0, t1, y0)
     dx, dwm = update(x_star, wm_star)  # differentiable, and one more (quadratic) update
     y1 = finish(x_star + dx, wm_star + dwm)
-    finite = jnp.all(jnp.isfinite(y1.v)) & jnp.all(jnp.isfinite(y1.w)) & jnp.isfinite(y1.s)
+    finite = jnp.all(jnp.isfinite(y1.v)) & jnp.all(jnp.isfinite(y1.w)) & jnp.all(jnp.isfinite(y1.s))
     return y1, jnp.where(finite, err, jnp.inf)
 
 
