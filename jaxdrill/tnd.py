@@ -15,7 +15,9 @@ geometry and needs no case split. Along the axis
     T_t = T_b + w ΔTVD + s_a μ F_n,        M_t = M_b + s_t μ F_n r,
 
 with ΔTVD = dL RF(β) (t_b,z + t_t,z) / 2 the exact vertical extent of the minimum-curvature arc,
-r the contact radius, and (s_a, s_t) the axial and tangential shares of the sliding direction:
+r the contact radius, μ the hole's factor (cased above the shoe, open below, by element midpoint)
+unless the element's component has its own ``mu_k`` (``TnDString.mu_override``), and
+(s_a, s_t) the axial and tangential shares of the sliding direction:
 s_a = v / |(v, ω r)| with v the hoisting speed (up positive), s_t = ω r / |(v, ω r)|. Pick-up is
 (s_a, s_t) = (1, 0), slack-off (-1, 0), rotating off bottom (0, 1). This is the same Coulomb law
 the dynamic model applies per element, so its steady states reduce to these loads.
@@ -82,7 +84,9 @@ class TnDString(eqx.Module):
 
     ``u_top[j]`` is the distance from the bit to the top of element j [m], ``length`` [m],
     ``mass_per_length`` air mass per length [kg/m], ``radius`` contact radius [m],
-    ``bit_mass`` [kg] (lumped at the bit).
+    ``bit_mass`` [kg] (lumped at the bit), ``mu_override`` the element's own friction factor
+    (a component's ``mu_k`` in :mod:`jaxdrill.string`: low-friction stabiliser, lubricated
+    section) or NaN where the hole's cased / open-hole factor applies; ``None``: none.
     """
 
     length: jax.Array
@@ -90,6 +94,7 @@ class TnDString(eqx.Module):
     mass_per_length: jax.Array
     radius: jax.Array
     bit_mass: jax.Array = eqx.field(converter=_arr, default=0.0)
+    mu_override: jax.Array | None = None
 
     @classmethod
     def from_drill_string(cls, ds: DrillString, element_length: float = 30.0) -> TnDString:
@@ -101,20 +106,40 @@ class TnDString(eqx.Module):
         return cls(length=jnp.asarray(length), u_top=jnp.asarray(np.cumsum(length)),
                    mass_per_length=jnp.asarray(m / length),
                    radius=jnp.asarray(et.contact_diameter[::-1] / 2.0),
-                   bit_mass=ds.bit.mass)
+                   bit_mass=ds.bit.mass, mu_override=_override(et.mu_k_override[::-1]))
 
     @classmethod
     def uniform(cls, total_length: float, mass_per_length: float, radius: float,
-                element_length: float = 10.0) -> TnDString:
+                element_length: float = 10.0, mu: float | None = None) -> TnDString:
+        """Uniform pipe; ``mu`` (optional) is its own friction factor for every element."""
         n = max(1, int(round(total_length / element_length)))
         L = np.full(n, total_length / n)
         return cls(length=jnp.asarray(L), u_top=jnp.asarray(np.cumsum(L)),
                    mass_per_length=jnp.full(n, float(mass_per_length)),
-                   radius=jnp.full(n, float(radius)))
+                   radius=jnp.full(n, float(radius)),
+                   mu_override=None if mu is None else jnp.full(n, float(mu)))
+
+    @classmethod
+    def stack(cls, *parts: TnDString) -> TnDString:
+        """Join strings given from the bit upward (``parts[0]`` at the bit); the bit mass is the
+        first part's. Parts without overrides use the hole's factor (NaN)."""
+        length = np.concatenate([np.asarray(p.length) for p in parts])
+        ov = [np.full(np.shape(p.length), np.nan) if p.mu_override is None
+              else np.asarray(p.mu_override) for p in parts]
+        return cls(length=jnp.asarray(length), u_top=jnp.asarray(np.cumsum(length)),
+                   mass_per_length=jnp.concatenate([p.mass_per_length for p in parts]),
+                   radius=jnp.concatenate([p.radius for p in parts]),
+                   bit_mass=parts[0].bit_mass, mu_override=_override(np.concatenate(ov)))
 
     @property
     def total_length(self):
         return self.u_top[-1]
+
+
+def _override(mu):
+    """Element overrides as an array, or ``None`` when every element uses the hole's factor."""
+    mu = np.asarray(mu, float)
+    return None if np.all(np.isnan(mu)) else jnp.asarray(mu)
 
 
 class Wellbore(eqx.Module):
@@ -196,6 +221,9 @@ def _elements(params: TnDParams, string: TnDString, well: Wellbore, bit_depth):
     w_perp = (w * dL)[..., None] * (g - tbar[..., 2:3] * tbar)  # weight across the axis [N]
     mid = 0.5 * (md_bot + md_top)
     mu = jnp.where(mid < well.shoe_md, params.mu_cased, params.mu_open)
+    if string.mu_override is not None:  # a component's own factor wins over the hole's
+        ov = string.mu_override
+        mu = jnp.where(jnp.isnan(ov), mu, jnp.where(jnp.isnan(ov), 0.0, ov))
     return dict(dL=dL, db=t_b - t_t, w_axial=w * dtvd, w_perp=w_perp, mu=mu,
                 r=string.radius, md_top=md_top)
 

@@ -219,3 +219,38 @@ def test_buoyancy_factor_and_vertical_hookload():
 def test_bad_shoe_is_an_error():
     with pytest.raises(ValueError, match="shoe_md"):
         tnd.Wellbore.from_survey(Survey.from_degrees([0, 100], [0, 0], [0, 0]), -1.0)
+
+
+@pytest.mark.parametrize("inc_deg", [30.0, 90.0])
+def test_component_friction_override_two_sections(inc_deg):
+    """Straight inclined hole, upper 600 m drill pipe with the hole's μ = 0.3, lower 400 m a
+    lubricated section with its own mu_k = 0.1: the hookload is the sum of the two sections'
+    closed forms, w L_i (cos I ± μ_i sin I), and the torque μ_i w r L_i sin I summed."""
+    L1, L2, mu1, mu2 = 600.0, 400.0, 0.3, 0.1
+    well = _straight(inc_deg, L1 + L2)
+    ds = DrillString([DrillPipe(L1, 2 * R, 0.1, mass_per_length=M_PER_L),
+                      DrillPipe(L2, 2 * R, 0.1, mass_per_length=M_PER_L, mu_k=mu2)], Bit(0.2))
+    string = tnd.TnDString.from_drill_string(ds, element_length=25.0)
+    np.testing.assert_array_equal(np.isnan(np.asarray(string.mu_override)),
+                                  np.arange(40) >= 16)  # bit upward: 16 overridden elements
+    p = tnd.TnDParams(mu_cased=0.9, mu_open=mu1, mud_density=RHO_MUD)
+    w = M_PER_L * tnd.G * (1 - RHO_MUD / tnd.RHO_STEEL)
+    inc = np.radians(inc_deg)
+    for v, sign in ((1.0, 1.0), (-1.0, -1.0)):
+        out = _loads(p, string, well, L1 + L2, v, 0.0, 0.0, 0.0)
+        ref = sum(w * L * (np.cos(inc) + sign * mu * np.sin(inc)) for L, mu in ((L1, mu1),
+                                                                               (L2, mu2)))
+        np.testing.assert_allclose(out.tension, ref, rtol=1e-10, atol=1e-6)
+    rot = _loads(p, string, well, L1 + L2, 0.0, 1.0, 0.0, 0.0)
+    ref = (mu1 * L1 + mu2 * L2) * w * R * np.sin(inc)
+    np.testing.assert_allclose(rot.torque, ref, rtol=1e-10, atol=1e-9)
+    # the same string assembled with TnDString.stack, and the gradient still flows to mu_open
+    st = tnd.TnDString.stack(tnd.TnDString.uniform(L2, M_PER_L, R, 25.0, mu=mu2),
+                             tnd.TnDString.uniform(L1, M_PER_L, R, 25.0))
+    out = _loads(p, st, well, L1 + L2, 1.0, 0.0, 0.0, 0.0)
+    np.testing.assert_allclose(out.tension, w * (L1 * (np.cos(inc) + mu1 * np.sin(inc))
+                                                 + L2 * (np.cos(inc) + mu2 * np.sin(inc))),
+                               rtol=1e-10)
+    g = jax.grad(lambda m: tnd.loads(tnd.TnDParams(0.9, m, RHO_MUD), string, well,
+                                     L1 + L2, 1.0).tension)(mu1)
+    np.testing.assert_allclose(g, w * L1 * np.sin(inc), rtol=1e-9)
