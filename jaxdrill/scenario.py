@@ -570,7 +570,7 @@ def _motor(data: dict, string: DrillString, phases) -> tuple:
             gpm = units.to_si(1.0, "gpm")
             raise ScenarioError(
                 f"phase[{i}].flow ({p.name or p.operation!r}): {p.flow / gpm:.1f} gpm is "
-                f"outside the motor's datasheet range {spec.flow_min / gpm:.0f}..."
+                f"outside the motor's datasheet range {spec.flow_min / gpm:.0f}-"
                 f"{spec.flow_max / gpm:.0f} gpm (motor.flow_range); change the pump schedule "
                 "or the motor (0 = pumps off is allowed)") from None
     return spec, m["spp_coefficient"]
