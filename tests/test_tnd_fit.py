@@ -6,6 +6,12 @@ at 1500 m; points every 100 m from 600 to 3000 m (pick-up, slack-off, torque), G
 0.02 of the truth and within 3 Gauss-Newton standard deviations (σ ≈ 0.002 here)
 (covers the truth), the block weight within 3 σ. A second test shows the covariance reports
 an unresolved parameter (open-hole μ with no point below the shoe) as not resolved.
+
+Profile likelihood: on this nearly linear problem the 95 % profile interval (Δloss/s² < 1.92)
+must match x̂ ± 1.96 σ_GN: its σ-equivalent within 10 % of σ_GN (measured 0.4 % for the friction
+factors, 2 % for the block weight), covering the truth; the unresolved open-hole μ must give an
+open profile. Optax (Adam, decaying rate, early stopping) must reach the least-squares optimum:
+every parameter within 0.01 σ_GN and the same loss to 1e-8 relative (measured ≤ 5e-5 σ).
 """
 
 import jax.numpy as jnp
@@ -38,10 +44,16 @@ def case():
     return string, well, pts
 
 
-def test_recovers_friction_and_block(case):
+@pytest.fixture(scope="module")
+def full_fit(case):
     string, well, pts = case
     init = tnd.TnDParams(mu_cased=0.4, mu_open=0.1, mud_density=1300.0, block_weight=2e5)
-    res = tnd_fit.fit(pts, string, well, init, ("mu_cased", "mu_open", "block_weight"))
+    names = ("mu_cased", "mu_open", "block_weight")
+    return tnd_fit.fit(pts, string, well, init, names, profile=names), init
+
+
+def test_recovers_friction_and_block(full_fit):
+    res, _ = full_fit
     assert res.success
     for n, t in TRUTH.items():
         err = res.value[n] - t
@@ -52,6 +64,32 @@ def test_recovers_friction_and_block(case):
     # residual RMS close to the noise that was added
     assert 3.5e3 < res.rms["pickup"] < 6.5e3
     assert 80.0 < res.rms["torque"] < 200.0
+
+
+def test_profile_interval_matches_gauss_newton(full_fit):
+    res, _ = full_fit
+    for n, t in TRUTH.items():
+        pr = res.profiles[n]
+        assert pr.closed == (True, True)
+        assert pr.interval[0] < t < pr.interval[1], (n, pr.interval)
+        assert pr.interval[0] < res.value[n] < pr.interval[1]
+        assert abs(pr.sigma_equivalent / res.std[n] - 1.0) < 0.1, (n, pr.sigma_equivalent)
+        np.testing.assert_allclose(pr.threshold, 1.9207, rtol=1e-4)
+    assert "profile 95%" in res.table()
+    assert set(res.profiles["mu_open"].as_dict()) >= {"interval", "closed", "sigma_equivalent"}
+
+
+def test_optax_reaches_least_squares_optimum(case, full_fit):
+    string, well, pts = case
+    ref, init = full_fit
+    res = tnd_fit.fit(pts, string, well, init, ref.names, optimizer="optax")
+    assert res.success and "optax adam" in res.message
+    for n in ref.names:
+        assert abs(res.value[n] - ref.value[n]) < 0.01 * ref.std[n], (n, res.value[n])
+        np.testing.assert_allclose(res.std[n], ref.std[n], rtol=1e-3)
+    np.testing.assert_allclose(res.extra["loss"], ref.extra["loss"], rtol=1e-8)
+    with pytest.raises(ValueError, match="optimizer"):
+        tnd_fit.fit(pts, string, well, init, ref.names, optimizer="sgd")
 
 
 def test_robust_to_outliers(case):
@@ -67,9 +105,13 @@ def test_unresolved_parameter_is_reported(case):
     string, well, pts = case
     shallow = pts.subset(pts.depth <= 1400.0)  # nothing reaches open hole
     init = tnd.TnDParams(mu_cased=0.3, mu_open=0.3, mud_density=1300.0, block_weight=4e5)
-    res = tnd_fit.fit(shallow, string, well, init, ("mu_cased", "mu_open"))
+    res = tnd_fit.fit(shallow, string, well, init, ("mu_cased", "mu_open"), profile=["mu_open"],
+                      profile_options={"n_grid": 9})
     assert not np.isfinite(res.std["mu_open"])
     assert np.isfinite(res.std["mu_cased"]) and abs(res.value["mu_cased"] - 0.22) < 0.03
+    pr = res.profiles["mu_open"]  # flat profile over the whole bound range: open both sides
+    assert pr.closed == (False, False) and not np.isfinite(pr.sigma_equivalent)
+    assert np.max(np.abs(pr.delta_loss)) < 1e-3
 
 
 def test_bad_points_are_errors():
