@@ -1,4 +1,5 @@
-"""``jaxdrill tnd calibrate``: friction factors from a WITSML folder (or CSV + survey + string).
+"""``jaxdrill tnd calibrate``: friction factors from a WITSML folder (or CSV + survey + string;
+the string as a WITSML tubular or a CSV / TOML component list, see :func:`read_string`).
 
     python -m calibration.cli_tnd calibrate --witsml datasets/volve_f9a_2016 \\
         --tubular tubular_1.xml --fit mu_cased,block_weight,weight_factor --out out/
@@ -42,7 +43,12 @@ def _calibrate_args(c):
                      "torque=TQ:ft_lbf; for WITSML: NAME=MNEMONIC overrides the Volve map")
     src.add_argument("--survey", help="WITSML trajectory (.xml) or CSV md,inc,azi")
     src.add_argument("--survey-units", default="m,deg,deg", help="units of a CSV survey")
-    src.add_argument("--string", help="WITSML tubular file for the string (with --csv)")
+    src.add_argument("--string", help="the string: a WITSML tubular (.xml), or a CSV / TOML file "
+                     "of components top to bottom with unit-suffixed columns / keys as in "
+                     "datasets/scenarios/README.md (kind, length_m, od_in, id_in, "
+                     "tool_joint_od_in, weight_lb_per_ft, blade_od_in, mu_k, ...; TOML as "
+                     "[[string.component]] tables with an optional [bit]); with --witsml it "
+                     "replaces the folder's tubular")
     c.add_argument("--shoe-md", type=float, help="casing shoe MD [m] (default: wbGeometry)")
     c.add_argument("--mud-density", type=float, default=1000.0, help="[kg/m3] (default 1000)")
     c.add_argument("--weight-per-length", type=float,
@@ -64,6 +70,12 @@ def _calibrate_args(c):
     c.add_argument("--modes", default="pickup,slackoff,rotating,torque",
                    help="which point kinds to fit (comma list)")
     c.add_argument("--huber", type=float, default=1.5, help="Huber threshold [spreads]")
+    c.add_argument("--optimizer", choices=("least_squares", "optax"), default="least_squares",
+                   help="scipy trust-region least squares (default) or optax Adam with a "
+                   "decaying learning rate and early stopping (same loss and transforms)")
+    c.add_argument("--profile", nargs="?", const="all", default=None, metavar="NAMES",
+                   help="profile-likelihood 95%% interval of each fitted parameter (or of the "
+                   "comma list NAMES), the others re-optimised")
     c.add_argument("--out", default="tnd_out", help="report folder")
     c.set_defaults(func=run)
 
@@ -113,14 +125,75 @@ def _load_witsml(args):
         if not tubs:
             raise SystemExit(f"no tubular in {d}; give --tubular")
         tub = tubs[0]
-    tubular = witsml.read_tubular(tub)
     shoe = args.shoe_md
     if shoe is None:
         geo = [f for f, k in kinds.items() if k == "wbGeometrys"]
         if not geo:
             raise SystemExit(f"no wbGeometry in {d}; give --shoe-md")
         shoe = witsml.read_wb_geometry(geo[0]).shoe_md
-    return log, survey, tubular, shoe
+    string = read_string(args.string) if args.string else (
+        witsml.read_tubular(tub).components, None)
+    return log, survey, string, shoe
+
+
+def read_string(path):
+    """Components (top to bottom) and the bit (or ``None``) of a string file: WITSML tubular
+    (.xml), CSV (one row per component, unit-suffixed column names, empty cell = not given) or
+    TOML (``[[string.component]]`` or ``[[component]]`` tables, optional ``[bit]``)."""
+    from calibration import witsml
+    from jaxdrill import scenario
+    from jaxdrill.string import Bit
+
+    ext = os.path.splitext(str(path))[1].lower()
+    if not os.path.exists(path):
+        raise SystemExit(f"--string {path}: no such file")
+    try:
+        if ext == ".xml":
+            return witsml.read_tubular(path).components, None
+        if ext == ".toml":
+            import tomllib
+
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+            rows = data.get("string", {}).get("component", data.get("component"))
+            bit = data.get("bit")
+        elif ext == ".csv":
+            import pandas as pd
+
+            df = pd.read_csv(path, skipinitialspace=True, comment="#")
+            df.columns = [c.strip() for c in df.columns]
+            rows = [{k: _plain(v) for k, v in r.items() if not _blank(v)}
+                    for r in df.to_dict("records")]
+            bit = None
+        else:
+            raise SystemExit(f"--string {path}: use a .xml (WITSML tubular), .csv or .toml file")
+        if not isinstance(rows, list) or not rows:
+            raise SystemExit(f"--string {path}: no components (TOML: [[string.component]] "
+                             "tables; CSV: one row per component, top to bottom)")
+        comps = [scenario._component(r, f"{os.path.basename(path)}: string.component[{i}]")
+                 for i, r in enumerate(rows)]
+        if bit is not None:
+            b = scenario.parse_table(bit, "bit", "bit")
+            if b["diameter"] is None:
+                raise SystemExit(f"--string {path}: [bit] needs diameter_<unit>")
+            bit = Bit(b["diameter"], int(b["blades"]), b["mass"])
+    except scenario.ScenarioError as e:
+        raise SystemExit(f"--string {path}: {e}") from None
+    return comps, bit
+
+
+def _blank(v):
+    return v is None or (isinstance(v, float) and np.isnan(v)) or (isinstance(v, str)
+                                                                    and not v.strip())
+
+
+def _plain(v):
+    if isinstance(v, str):
+        return v.strip()
+    if isinstance(v, (np.integer, int)) and not isinstance(v, bool):
+        return int(v)
+    f = float(v)
+    return int(f) if f.is_integer() and abs(f) < 2**53 else f
 
 
 def _read_survey(path, units):
@@ -140,15 +213,15 @@ def _read_survey(path, units):
 
 
 def _load_csv(args):
-    from calibration import csvlog, witsml
+    from calibration import csvlog
 
     if not (args.survey and args.string):
-        raise SystemExit("--csv needs --survey and --string (WITSML tubular)")
+        raise SystemExit("--csv needs --survey and --string (WITSML tubular, CSV or TOML)")
     if args.shoe_md is None:
         raise SystemExit("--csv needs --shoe-md [m]")
+    string = read_string(args.string)
     log = csvlog.read_csv(args.csv, csvlog.parse_map(args.map))
-    return log, _read_survey(args.survey, args.survey_units), witsml.read_tubular(args.string), \
-        args.shoe_md
+    return log, _read_survey(args.survey, args.survey_units), string, args.shoe_md
 
 
 def run(args) -> dict:
@@ -163,17 +236,16 @@ def run(args) -> dict:
 
     if bool(args.witsml) == bool(args.csv):
         raise SystemExit("give exactly one of --witsml FOLDER or --csv FILE")
-    log, survey, tubular, shoe = _load_witsml(args) if args.witsml else _load_csv(args)
+    log, survey, (comps, bit), shoe = _load_witsml(args) if args.witsml else _load_csv(args)
     if args.t_start is not None or args.t_end is not None:
         t0 = -np.inf if args.t_start is None else args.t_start * 3600
         t1 = np.inf if args.t_end is None else args.t_end * 3600
         log = log.select((log.index >= t0) & (log.index <= t1))
-    comps = tubular.components
     if args.weight_per_length:
         comps = [dataclasses.replace(c, mass_per_length=args.weight_per_length) for c in comps]
     from jaxdrill.string import Bit, DrillString
 
-    ds = DrillString(comps, Bit(args.bit_diameter))
+    ds = DrillString(comps, bit or Bit(args.bit_diameter))
     string = tnd.TnDString.from_drill_string(ds, args.element_length)
     well = tnd.Wellbore.from_survey(survey, shoe_md=shoe)
     cfg = sg.StateConfig(slips_margin=args.slips_margin)
@@ -188,14 +260,21 @@ def run(args) -> dict:
                          block_weight=args.block_weight or float(
                              np.nanpercentile(log["hookload"], 2.0)))
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
-    res = tnd_fit.fit(pts, string, well, init, names, huber_delta=args.huber)
+    prof = [] if args.profile is None else (names if args.profile == "all" else
+                                            [n.strip() for n in args.profile.split(",")])
+    bad = sorted(set(prof) - set(names))
+    if bad:
+        raise SystemExit(f"--profile {bad}: only fitted parameters ({names}) can be profiled")
+    res = tnd_fit.fit(pts, string, well, init, names, huber_delta=args.huber,
+                      optimizer=args.optimizer, profile=prof)
     depths = np.linspace(0.0, min(float(survey.md[-1]), float(string.total_length)), 121)
     summary = tnd_report.write_report(
         args.out, pts, res, string, well, depths,
         title=f"{os.path.basename(str(args.witsml or args.csv))}: fitted {', '.join(names)}",
         extra={"shoe_md": shoe, "mud_density": args.mud_density,
                "max_point_depth": float(np.max(pts.depth)),
-               "string_length": float(string.total_length), "fit_names": names})
+               "string_length": float(string.total_length), "fit_names": names,
+               "optimizer": args.optimizer, "string_file": args.string})
     print(res.table())
     print("residual RMS:", {k: round(v, 1) for k, v in res.rms.items()}, "(N or N m)")
     print(f"report written to {args.out}")

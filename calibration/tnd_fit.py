@@ -74,6 +74,7 @@ class Points:
                       None if self.time is None else self.time[m])
 
 
+@jax.jit
 def predict(params: tnd.TnDParams, string: tnd.TnDString, well: tnd.Wellbore, depth, codes):
     """Model value at each point: hookload [N] for modes 0-2, off-bottom torque [N m] for 3."""
     vw = _SPEED[jnp.asarray(codes)]

@@ -11,6 +11,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import jax  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -27,7 +28,7 @@ def broomstick_table(params, string, well, depths, mus) -> dict:
     cased and open hole): arrays (n_mu, n_depth) under "pickup", "slackoff", "rotating",
     "torque"."""
     mus = np.asarray(mus, float)
-    out = tnd.sweep(params, string, well, np.asarray(depths, float), mus, mus)
+    out = jax.jit(tnd.sweep)(params, string, well, np.asarray(depths, float), mus, mus)
     return {k: np.asarray(v) for k, v in out.items()}
 
 
@@ -84,6 +85,24 @@ def _residual_figure(path, points, fit):
     plt.close(fig)
 
 
+def _profile_figure(path, fit):
+    prs = list(fit.profiles.values())
+    fig, axs = plt.subplots(1, len(prs), figsize=(4 * len(prs), 3.5), squeeze=False)
+    for ax, pr in zip(axs[0], prs):
+        ax.plot(pr.grid, pr.delta_loss, "o-", ms=3, label="profile")
+        s = fit.std[pr.name]
+        if np.isfinite(s):
+            ax.plot(pr.grid, 0.5 * ((pr.grid - pr.best) / s) ** 2, "k--", lw=1,
+                    label="Gauss-Newton")
+        ax.axhline(pr.threshold, color="tab:red", lw=0.8, label=f"{pr.level:.0%}")
+        ax.set_xlabel(pr.name)
+        ax.set_ylabel("Δ loss / s²")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def write_report(out_dir, points, fit, string, well, depths, mus=(0.0, 0.1, 0.2, 0.3, 0.4),
                  title="", extra=None) -> dict:
     """Broomstick figure, residual figure, CSV tables and summary.json into ``out_dir``."""
@@ -91,8 +110,8 @@ def write_report(out_dir, points, fit, string, well, depths, mus=(0.0, 0.1, 0.2,
     out.mkdir(parents=True, exist_ok=True)
     depths = np.asarray(depths, float)
     table = broomstick_table(fit.params, string, well, depths, mus)
-    fitted = {k: np.asarray(v) for k, v in tnd.broomstick(fit.params, string, well,
-                                                          depths).items()}
+    fitted = {k: np.asarray(v) for k, v in jax.jit(tnd.broomstick)(fit.params, string, well,
+                                                                   depths).items()}
     broomstick_figure(out / "broomstick.png", depths, table, list(mus), points, fitted, title)
     _residual_figure(out / "residuals.png", points, fit)
     with open(out / "broomstick.csv", "w") as f:
@@ -117,6 +136,9 @@ def write_report(out_dir, points, fit, string, well, depths, mus=(0.0, 0.1, 0.2,
                "points_by_mode": {m: int(np.sum(points.mode == m)) for m in set(points.mode)},
                "condition_number": fit.cond, "success": fit.success, "message": fit.message,
                **(extra or {})}
+    if fit.profiles:
+        summary["profile"] = {n: pr.as_dict() for n, pr in fit.profiles.items()}
+        _profile_figure(out / "profile.png", fit)
     with open(out / "summary.json", "w") as f:
         json.dump(summary, f, indent=2, default=float)
     with open(out / "fit.txt", "w") as f:

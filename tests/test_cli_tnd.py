@@ -3,7 +3,10 @@
 The CSV is made from the model itself (μ = 0.25 cased and open, no noise) on the Volve survey
 and tubular, as stands of pick-up and slack-off in field units (ft, klbf); the CLI must read it
 through the channel map, segment it and recover μ within 0.02 (the segmentation medians carry
-the block-speed smoothing, so not exactly), and write the report files.
+the block-speed smoothing, so not exactly), and write the report files. The same log is then
+calibrated with the string given as a CSV component list (unit-suffixed columns, the same pipe
+as the tubular) with the optax optimiser and a profile interval; a TOML component list must
+give the same string, and a component's mu_k must reach the model.
 """
 
 import argparse
@@ -19,9 +22,34 @@ from jaxdrill import tnd
 from jaxdrill.string import Bit, DrillString
 
 DATA = Path(__file__).resolve().parents[1] / "datasets" / "volve_f9a_2016"
+STRING_CSV = """kind,name,length_m,od_in,id_in,tool_joint_od_in,mu_k
+drill_pipe,drill pipe,886,5.5,4.875,7.25,
+"""
+STRING_TOML = """[[string.component]]
+kind = "drill_pipe"
+name = "drill pipe"
+length_m = 786
+od_in = 5.5
+id_in = 4.875
+tool_joint_od_in = 7.25
+
+[[string.component]]
+kind = "drill_pipe"
+name = "lubricated"
+length_ft = 328.0839895013123
+od_in = 5.5
+id_in = 4.875
+tool_joint_od_in = 7.25
+mu_k = 0.1
+
+[bit]
+diameter_in = 8.5
+mass_kg = 50
+"""
 
 
-def test_cli_calibrate_csv(tmp_path):
+@pytest.fixture(scope="module")
+def log_csv(tmp_path_factory):
     survey = witsml.read_trajectory(DATA / "trajectory.xml")
     comps = witsml.read_tubular(DATA / "tubular_1.xml").components
     string = tnd.TnDString.from_drill_string(DrillString(comps, Bit(0.2159)), 30.0)
@@ -42,21 +70,27 @@ def test_cli_calibrate_csv(tmp_path):
     hl = np.asarray(tnd_fit.predict(p, string, well, jnp.array(bd), np.maximum(codes, 0)))
     hl = np.where(codes < 0, 3e5, hl)
     rpm = np.zeros(len(t))
-    csv = tmp_path / "log.csv"
+    csv = tmp_path_factory.mktemp("log") / "log.csv"
     with open(csv, "w") as f:
         f.write("TIME,BPOS,HKLD,BITD,RPM\n")
         for row in zip(t, blk, hl, bd, rpm):
             f.write(f"{row[0]},{row[1] / 0.3048},{row[2] / 4448.2216152605},"
                     f"{row[3] / 0.3048},{row[4]}\n")
+    return csv
+
+
+def _run(csv, string, out, *extra):
+    return cli_tnd.main(["calibrate", "--csv", str(csv), "--map", "index=TIME:s",
+                         "block_position=BPOS:ft", "hookload=HKLD:klbf", "bit_depth=BITD:ft",
+                         "rotary_speed=RPM:rpm", "--survey", str(DATA / "trajectory.xml"),
+                         "--string", str(string), "--shoe-md", "941",
+                         "--block-weight", "3e5", "--fit", "mu_cased,mu_open",
+                         "--element-length", "30", "--out", str(out), *extra])
+
+
+def test_cli_calibrate_csv(log_csv, tmp_path):
     out = tmp_path / "rep"
-    rc = cli_tnd.main(["calibrate", "--csv", str(csv), "--map", "index=TIME:s",
-                       "block_position=BPOS:ft", "hookload=HKLD:klbf", "bit_depth=BITD:ft",
-                       "rotary_speed=RPM:rpm", "--survey", str(DATA / "trajectory.xml"),
-                       "--string", str(DATA / "tubular_1.xml"), "--shoe-md", "941",
-                       "--block-weight", "3e5", "--fit", "mu_cased,mu_open",
-                       "--element-length", "30",
-                       "--out", str(out)])
-    assert rc == 0
+    assert _run(log_csv, DATA / "tubular_1.xml", out) == 0
     s = json.loads((out / "summary.json").read_text())
     assert abs(s["fitted"]["mu_cased"] - 0.25) < 0.02
     assert abs(s["fitted"]["mu_open"] - 0.25) < 0.02
@@ -64,11 +98,49 @@ def test_cli_calibrate_csv(tmp_path):
         assert (out / f).stat().st_size > 0
 
 
+def test_cli_string_csv_optax_profile(log_csv, tmp_path):
+    sfile = tmp_path / "string.csv"
+    sfile.write_text(STRING_CSV)
+    out = tmp_path / "rep"
+    assert _run(log_csv, sfile, out, "--optimizer", "optax", "--profile", "mu_cased") == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["optimizer"] == "optax"
+    assert abs(s["fitted"]["mu_cased"] - 0.25) < 0.02
+    assert abs(s["fitted"]["mu_open"] - 0.25) < 0.02
+    pr = s["profile"]["mu_cased"]
+    assert pr["interval"][0] < s["fitted"]["mu_cased"] < pr["interval"][1]
+    assert (out / "profile.png").stat().st_size > 0
+
+
+def test_read_string_csv_toml(tmp_path):
+    (tmp_path / "s.csv").write_text(STRING_CSV)
+    (tmp_path / "s.toml").write_text(STRING_TOML)
+    comps, bit = cli_tnd.read_string(str(tmp_path / "s.csv"))
+    ref = witsml.read_tubular(DATA / "tubular_1.xml").components[0]
+    assert bit is None and len(comps) == 1 and comps[0].mu_k is None
+    for a in ("length", "od", "id", "tool_joint_od"):
+        np.testing.assert_allclose(getattr(comps[0], a), getattr(ref, a), rtol=1e-9)
+    comps, bit = cli_tnd.read_string(str(tmp_path / "s.toml"))
+    assert [c.name for c in comps] == ["drill pipe", "lubricated"]
+    np.testing.assert_allclose(comps[1].length, 100.0, rtol=1e-12)
+    assert comps[1].mu_k == 0.1 and bit.mass == 50.0
+    np.testing.assert_allclose(bit.diameter, 0.2159, rtol=1e-12)
+    st = tnd.TnDString.from_drill_string(DrillString(comps, bit), 50.0)
+    ov = np.asarray(st.mu_override)  # bit upward: the lubricated 100 m first
+    assert np.all(ov[:2] == 0.1) and np.all(np.isnan(ov[2:]))
+    (tmp_path / "bad.csv").write_text("kind,lenght_m,od_in,id_in\ndrill_pipe,10,5,4\n")
+    with pytest.raises(SystemExit, match="Did you mean 'length_m'"):
+        cli_tnd.read_string(str(tmp_path / "bad.csv"))
+    (tmp_path / "bad.txt").write_text("x")
+    with pytest.raises(SystemExit, match=r"\.csv or \.toml"):
+        cli_tnd.read_string(str(tmp_path / "bad.txt"))
+
+
 def test_add_parser_registers_tnd():
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers(dest="command")
     cli_tnd.add_parser(sub)
-    a = ap.parse_args(["tnd", "calibrate", "--witsml", "x", "--fit", "mu_cased"])
-    assert a.func is cli_tnd.run and a.fit == "mu_cased"
+    a = ap.parse_args(["tnd", "calibrate", "--witsml", "x", "--fit", "mu_cased", "--profile"])
+    assert a.func is cli_tnd.run and a.fit == "mu_cased" and a.profile == "all"
     with pytest.raises(SystemExit):
         cli_tnd.run(ap.parse_args(["tnd", "calibrate"]))  # neither --witsml nor --csv
