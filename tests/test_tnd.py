@@ -208,7 +208,7 @@ def test_buoyancy_factor_and_vertical_hookload():
     string = tnd.TnDString.from_drill_string(ds, 10.0)
     p = tnd.TnDParams(0.3, 0.3, 1350.0, block_weight=1e5)
     out = _loads(p, string, well, 1100.0, 1.0, 0.0, 0.0, 0.0)
-    np.testing.assert_allclose(out.hookload, 1e5 + ds.air_weight / 9.81 * tnd.G * 0.82780612,
+    np.testing.assert_allclose(out.hookload, 1e5 + ds.air_weight * 0.82780612,  # G0 = tnd.G
                                rtol=1e-7)
     # WOB and TOB on bottom in a vertical hole: hookload drops by WOB, torque equals TOB
     on = _loads(p, string, well, 1100.0, 0.0, 1.0, 5e4, 2e3)

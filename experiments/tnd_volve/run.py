@@ -8,6 +8,7 @@ intervals are casing-cutting / set-down operations (hookload at block weight, to
 cutter), not off-bottom rotation. Fitted: cased-hole friction factor, block weight and a factor
 on the drill-pipe weight (the WITSML tubular gives no weight per length). The open-hole factor is
 not fitted: no point reaches the open hole (shoe 941 m, deepest bit depth about 200 m).
+Extra arguments go to the CLI, e.g. ``--profile`` (profile-likelihood intervals).
 """
 
 import argparse
@@ -23,11 +24,11 @@ from calibration import cli_tnd  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "experiments" / "tnd_volve" / "out"))
-    a = ap.parse_args()
+    a, rest = ap.parse_known_args()  # anything else goes to the CLI (e.g. --profile)
     argv = ["calibrate", "--witsml", str(ROOT / "datasets" / "volve_f9a_2016"),
             "--tubular", "tubular_1.xml", "--fit", "mu_cased,block_weight,weight_factor",
             "--modes", "pickup,slackoff", "--t-start", "16", "--mud-density", "1000",
-            "--out", a.out]
+            "--out", a.out, *rest]
     return cli_tnd.main(argv)
 
 
