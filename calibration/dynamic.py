@@ -47,6 +47,7 @@ import jaxdrill as jd
 from calibration.channels import ChannelError, Log
 from calibration.losses import ChannelSpec, clean_mask, huber_residual, robust_scale, shifted
 from calibration.params import ConfigError, ParamSet
+from calibration.uncertainty import gauss_newton_covariance
 from jaxdrill.drive import Schedule
 
 __all__ = ["Window", "WindowData", "Batch", "prepare", "stack", "Problem", "FitResult", "fit",
@@ -254,20 +255,10 @@ def stack(wins: list[WindowData]) -> tuple[Batch, float]:
 
 
 def place_traced(model: jd.Model, hole_depth, wob):
-    """:func:`jaxdrill.place` with ``wob`` [N] a traced value (vmapped over windows): the same
-    static equilibrium (jaxdrill.model.initial_state), the on/off-bottom branch by ``where``."""
-    from jaxdrill.model import State, geometry
-
-    u0 = jnp.zeros(model.n)
-    cos_inc = geometry(model, 0.0, u0).cos_inc
-    along = model.weight * cos_inc
-    tension = jnp.cumsum(along[::-1])[::-1] - wob
-    u = jnp.cumsum(tension / model.k_axial)
+    """:func:`jaxdrill.place` with ``wob`` [N] and ``hole_depth`` traced (vmapped over windows);
+    a hole depth above the bit is taken as the bit depth."""
     bit0 = model.md_top0 + model.string_length
-    k_wob, _ = model.rock(jnp.maximum(hole_depth, bit0))
-    s = jnp.where(wob > 0, bit0 - wob / k_wob, jnp.maximum(hole_depth, bit0))
-    y0 = State(u=u, phi=jnp.zeros(model.n), v=jnp.zeros(model.n), w=jnp.zeros(model.n), s=s)
-    return eqx.tree_at(lambda m: m.md_top0, model, model.md_top0 - u[-1]), y0
+    return jd.place(model, jnp.maximum(hole_depth, bit0), wob)
 
 
 _JIT: dict = {}  # compiled residual / Jacobian / gradient, shared by problems of one shape
@@ -587,22 +578,7 @@ def covariance(prob: Problem, z, cond_limit: float = 1e12, noise: str = "mad"):
                    * n / max(n - p, 1))
     else:
         raise ConfigError(f"covariance noise {noise!r}: choose 'mad' or 'rms'")
-    A = J.T @ J
-    d = np.sqrt(np.maximum(np.diag(A), 1e-300))
-    As = A / np.outer(d, d)
-    cond = float(np.linalg.cond(As))
-    cov = np.full((p, p), np.inf)
-    keep = list(range(p))
-    while keep:
-        sub = np.array(keep)
-        Asub = As[np.ix_(sub, sub)]
-        if np.linalg.cond(Asub) < cond_limit:
-            cov[np.ix_(sub, sub)] = s2 * np.linalg.inv(Asub) / np.outer(d[sub], d[sub])
-            break
-        keep.remove(keep[int(np.argmin(d[sub]))])
-    std = np.sqrt(np.where(np.isfinite(np.diag(cov)), np.diag(cov), np.inf))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(std, std)
+    cov, std, corr, cond = gauss_newton_covariance(J.T @ J, s2, cond_limit)
     return cov, std, corr, cond
 
 

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import least_squares
 
+from calibration.uncertainty import gauss_newton_covariance
 from jaxdrill import tnd
 
 __all__ = ["Points", "FitResult", "Profile", "fit", "profile_likelihood", "predict", "BOUNDS",
@@ -286,23 +287,9 @@ def _finish(prob: _Problem, x, ok, msg, nfev, cond_limit) -> FitResult:
     n, p = r.size, len(names)
     s2 = float(np.sum(w * r**2) / max(n - p, 1))
     A = J.T @ (w[:, None] * J)
-    d = np.sqrt(np.maximum(np.diag(A), 1e-300))
-    As = A / np.outer(d, d)
-    cond = float(np.linalg.cond(As)) if p else 1.0
-    cov = np.full((p, p), np.inf)
-    # greedily set aside the parameter the data say least about (sensitivity x range) until the
-    # rest is well conditioned; those set aside are "not resolved" (std = inf)
-    keep = list(range(p))
-    while keep:
-        sub = np.array(keep)
-        Asub = As[np.ix_(sub, sub)]
-        if np.linalg.cond(Asub) < cond_limit:
-            cov[np.ix_(sub, sub)] = s2 * np.linalg.inv(Asub) / np.outer(d[sub], d[sub])
-            break
-        keep.remove(keep[int(np.argmin(d[sub] * (hi[sub] - lo[sub])))])
-    std = np.sqrt(np.where(np.isfinite(np.diag(cov)), np.diag(cov), np.inf))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(std, std)
+    # set aside first the parameter the data say least about: sensitivity x range
+    info = np.sqrt(np.maximum(np.diag(A), 1e-300)) * (hi - lo)
+    cov, std, corr, cond = gauss_newton_covariance(A, s2, cond_limit, info)
     params = prob.with_natural(jnp.asarray(x))
     pred = np.asarray(predict(params, prob.string, prob.well, jnp.asarray(points.depth),
                               jnp.asarray(points.codes)))
