@@ -18,10 +18,11 @@ speed error is minus the angle deviation); the integral is nevertheless its own 
 anti-windup must stop it growing while the drive is stalled at the torque limit, so that the top
 drive recovers without over-speeding to "catch up" the lost revolutions.
 
-Where it is integrated. The top-drive speed is an extra unknown of the semi-implicit system of
-``jaxdrill.solver`` (row 0 of the block-tridiagonal Newton system: the chain grows by one block),
-with the controller torque in the residual at the new velocities (backward Euler for the
-proportional and integral terms, the spring at the midpoint). Stiff speed controllers
+Where it is integrated. The top-drive speed is an extra unknown of the semi-implicit step of
+``jaxdrill.solver`` (one bordered row and column on its block-tridiagonal Newton system, like the
+mud motor's rotor speed; this module only supplies the hooks, :func:`step_hooks`), with the
+controller torque in the residual at the new velocities (backward Euler for the proportional and
+integral terms, the spring at the midpoint). Stiff speed controllers
 (K_p / J_td ≫ 1/dt) therefore stay stable at dt = 5 ms. The anti-windup term and the filter Q_f
 are lagged by one step (explicit; stable for T_t, τ_f ≫ dt, checked in ``TopDrive``).
 
@@ -52,7 +53,7 @@ step so the string's u stays relative to the actual block). Modes, each a PI loo
     ROP:    v̇_b = (v_set − v_b)/τ_rop                 (follows ``drive.block_velocity``)
     WOB:    Δv_b = K_p,w Δe_w + K_i,w e_w Δt,  e_w = WOB_set − (HL_off − HL)
     torque: Δv_b = K_p,q Δe_q + K_i,q e_q Δt,  e_q = TQ_set − Q_surface
-    ΔP:     needs the mud motor (issue 3): not available yet (clear error if requested).
+    ΔP:     Δv_b = K_p,p Δe_p + K_i,p e_p Δt,  e_p = ΔP_set − ΔP_motor  (needs ``model.motor``)
 
 then v_b is limited smoothly to [v_min, v_max]. The incremental form makes switching bumpless:
 a switch changes the rate of change of v_b, never v_b itself, and the limits give anti-windup for
@@ -79,21 +80,21 @@ from .drive import Schedule
 from .friction import smooth_relu
 from .model import (
     State,
+    _motor_channels,
     bit_forces,
-    contact_forces,
     cut_rate,
     geometry,
-    node_from_springs,
-    normal_force,
+    motor_state,
     spring_damping,
     spring_elastic,
     stiffness_matrices,
 )
+from .solver import Extra, StepHooks, semi_implicit_step
 
 __all__ = ["TopDrive", "Autodriller", "Control", "SurfaceState", "ControlledState",
            "MODES", "pipe_impedance", "first_torsional_mode", "plain_pi", "soft_torque",
            "z_torque", "top_drive_impedance", "reflection_coefficient", "off_bottom_hookload",
-           "controlled_step", "controlled_channels", "initial_surface_state"]
+           "controlled_step", "controlled_channels", "initial_surface_state", "step_hooks"]
 
 MODES = ("rop", "wob", "torque", "dp")
 
@@ -146,8 +147,10 @@ class Autodriller(eqx.Module):
     mode also holds before its start). Set-points are floats or :class:`~jaxdrill.Schedule`
     (``wob_set`` [N], ``torque_set`` [N m]); gains ``kp_wob`` [(m/s)/N], ``ki_wob``
     [(m/s²)/N], ``kp_torque`` [(m/s)/(N m)], ``ki_torque`` [(m/s²)/(N m)]; ``rop_time`` τ_rop
-    [s]; limits ``v_min``, ``v_max`` [m/s] rounded over ``v_width``; ``hookload_off_bottom``
-    [N] (None: :func:`off_bottom_hookload` of the model at the start)."""
+    [s]; ``dp_set`` [Pa] with ``kp_dp`` [(m/s)/Pa], ``ki_dp`` [(m/s²)/Pa] (the mud motor's
+    differential pressure; needs a model with a motor); limits ``v_min``, ``v_max`` [m/s]
+    rounded over ``v_width``; ``hookload_off_bottom`` [N] (None: :func:`off_bottom_hookload`
+    of the model at the start)."""
 
     mode_t: jnp.ndarray
     mode_w: jnp.ndarray  # (K, 4) one-hot weights of MODES
@@ -158,15 +161,19 @@ class Autodriller(eqx.Module):
     ki_wob: jnp.ndarray
     kp_torque: jnp.ndarray
     ki_torque: jnp.ndarray
+    kp_dp: jnp.ndarray
+    ki_dp: jnp.ndarray
     rop_time: jnp.ndarray
     v_min: jnp.ndarray
     v_max: jnp.ndarray
     v_width: jnp.ndarray
     hookload_off_bottom: jnp.ndarray | None
+    uses_dp: bool = eqx.field(static=True)
 
     def __init__(self, modes=((0.0, "rop"),), *, wob_set=0.0, torque_set=0.0, dp_set=0.0,
-                 kp_wob=5e-6, ki_wob=2e-6, kp_torque=5e-5, ki_torque=2e-5, rop_time=1.0,
-                 v_min=0.0, v_max=0.02, v_width=1e-5, hookload_off_bottom=None):
+                 kp_wob=5e-6, ki_wob=2e-6, kp_torque=5e-5, ki_torque=2e-5, kp_dp=8e-8,
+                 ki_dp=3e-8, rop_time=1.0, v_min=0.0, v_max=0.02, v_width=1e-5,
+                 hookload_off_bottom=None):
         modes = list(modes)
         if not modes:
             raise ValueError("autodriller: give at least one (start time, mode)")
@@ -177,17 +184,14 @@ class Autodriller(eqx.Module):
         for i, (_, name) in enumerate(modes):
             if name not in MODES:
                 raise ValueError(f"autodriller: mode must be one of {MODES}, got {name!r}")
-            if name == "dp":
-                raise NotImplementedError(
-                    "autodriller: differential-pressure (ΔP) control needs the mud motor, which "
-                    "jaxdrill does not model yet (issue 3); the mode interface is in place "
-                    "(dp_set, MODES) so a motor ΔP channel can be plugged in later")
             w[i, MODES.index(name)] = 1.0
         self.mode_t, self.mode_w = _f(ts), _f(w)
         self.wob_set, self.torque_set, self.dp_set = (_const(wob_set), _const(torque_set),
                                                       _const(dp_set))
         self.kp_wob, self.ki_wob = _f(kp_wob), _f(ki_wob)
         self.kp_torque, self.ki_torque = _f(kp_torque), _f(ki_torque)
+        self.kp_dp, self.ki_dp = _f(kp_dp), _f(ki_dp)
+        self.uses_dp = any(name == "dp" for _, name in modes)
         self.rop_time, self.v_min, self.v_max, self.v_width = (_f(rop_time), _f(v_min),
                                                                _f(v_max), _f(v_width))
         self.hookload_off_bottom = (None if hookload_off_bottom is None
@@ -198,13 +202,14 @@ class Autodriller(eqx.Module):
                      self.mode_t.size - 1)
         return self.mode_w[k]
 
-    def update(self, t1, h, v0, v_rop_set, e_w0, e_q0, e_w1, e_q1):
+    def update(self, t1, h, v0, v_rop_set, e_w0, e_q0, e_w1, e_q1, e_p0=0.0, e_p1=0.0):
         """Block velocity at the end of a step (incremental PI, bumpless, smooth limits)."""
         w = self.weights(t1)
         dv_rop = (v_rop_set - v0) * (-jnp.expm1(-h / self.rop_time))
         dv_wob = self.kp_wob * (e_w1 - e_w0) + self.ki_wob * h * e_w1
         dv_tq = self.kp_torque * (e_q1 - e_q0) + self.ki_torque * h * e_q1
-        v = v0 + w[0] * dv_rop + w[1] * dv_wob + w[2] * dv_tq
+        dv_dp = self.kp_dp * (e_p1 - e_p0) + self.ki_dp * h * e_p1
+        v = v0 + w[0] * dv_rop + w[1] * dv_wob + w[2] * dv_tq + w[3] * dv_dp
         return saturate(v - 0.5 * (self.v_min + self.v_max), 0.5 * (self.v_max - self.v_min),
                         self.v_width) + 0.5 * (self.v_min + self.v_max)
 
@@ -215,6 +220,10 @@ class Control(eqx.Module):
 
     top_drive: TopDrive | None = None
     autodriller: Autodriller | None = None
+
+    def step_hooks(self, model, drive, t0, t1, y0):
+        """The hooks of :func:`jaxdrill.solver.semi_implicit_step` (see :func:`step_hooks`)."""
+        return step_hooks(model, drive, self, t0, t1, y0)
 
 
 class SurfaceState(NamedTuple):
@@ -229,6 +238,7 @@ class SurfaceState(NamedTuple):
     wob_error: jnp.ndarray  # autodriller WOB error of the last step [N]
     torque_error: jnp.ndarray  # autodriller torque error of the last step [N m]
     hookload_off_bottom: jnp.ndarray  # [N] (constant)
+    dp_error: jnp.ndarray  # autodriller ΔP error of the last step [Pa] (0 without a motor)
 
 
 class ControlledState(NamedTuple):
@@ -318,7 +328,8 @@ def initial_surface_state(model, drive, control: Control, y0: State):
         td_torque_filtered=tq, td_torque=tq, block_position=z,
         block_velocity=z + drive.block_velocity(0.0),
         wob_error=z + wob_set - (hl_off - hl), torque_error=z + tq_set - tq,
-        hookload_off_bottom=z + hl_off)
+        hookload_off_bottom=z + hl_off,
+        dp_error=z if ad is None else z + _dp_error(model, drive, ad, 0.0, y0))
 
 
 def _surface_loads(model, y: State, delta, v_blk, _unused, w_td):
@@ -330,155 +341,54 @@ def _surface_loads(model, y: State, delta, v_blk, _unused, w_td):
     return t_el[0] + t_d[0] + model.block_weight, q1
 
 
-# -- the semi-implicit step with the top drive as element 0 -----------------------------------
-def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledState):
-    from .solver import contact_forces_one
-
+# -- the surface in the semi-implicit step (hooks of jaxdrill.solver._system) ----------------
+def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState) -> StepHooks:
+    """The surface's part of one implicit step: block kinematics (prescribed or the
+    autodriller's constant velocity over the step), the top drive's speed as a bordered extra
+    unknown driving spring 1 (or the prescribed speed), and the surface state's update."""
     ys, sf = y0
-    td = control.top_drive
-    ad = control.autodriller
+    td, ad = control.top_drive, control.autodriller
     h = t1 - t0
-    # block: constant velocity over the step (autodriller) or the prescribed schedule
     if ad is None:
-        b0, b1 = drive.block_displacement(t0), drive.block_displacement(t1)
-        bm = drive.block_displacement(0.5 * (t0 + t1))
-        v_blk1 = drive.block_velocity(t1)
+        block = (drive.block_displacement(t0), drive.block_displacement(t1),
+                 drive.block_displacement(0.5 * (t0 + t1)), drive.block_velocity(t1))
     else:
         b0 = sf.block_position
         b1 = b0 + h * sf.block_velocity
-        bm = 0.5 * (b0 + b1)
-        v_blk1 = sf.block_velocity
-    db = b1 - b0
-    a0, a1 = drive.rotation(t0), drive.rotation(t1)
-    da = a1 - a0
+        block = (b0, b1, 0.5 * (b0 + b1), sf.block_velocity)
+    v_blk1 = block[3]
+    da = drive.rotation(t1) - drive.rotation(t0)
     w_set1 = drive.rotary_speed(t1)
-    m, jz = model.mass, model.inertia
     kt0, ct0 = model.k_torsion[0], model.c_torsion[0]
 
-    def mid(x):
-        u = ys.u + 0.25 * h * (ys.v + x[:, 0]) - 0.5 * db
-        phi = ys.phi + 0.25 * h * (ys.w + x[:, 1]) - 0.5 * da
-        return u, phi
+    def delta_mid(w_td):
+        return sf.td_angle + 0.25 * h * (sf.td_speed + w_td) - 0.5 * da
+
+    def torque(w_td, q1):
+        return td.motor_torque(w_set1, w_td, q1, sf.td_torque_filtered, sf.td_integral,
+                               sf.td_excess, h)
 
     if td is None:
-        def delta_mid(w_td):
-            return 0.0 * w_td
-
-        def w_top(w_td):
-            return w_set1 + 0.0 * w_td
+        extras, w_top = (), w_set1
     else:
-        def delta_mid(w_td):
-            return sf.td_angle + 0.25 * h * (sf.td_speed + w_td) - 0.5 * da
+        def top_residual(w_td, q1):  # J ω̇ = T_m − Q₁ − c ω, backward Euler
+            tm, _, _ = torque(w_td, q1)
+            return td.inertia * (w_td - sf.td_speed) - h * (tm - q1 - td.damping * w_td)
 
-        def w_top(w_td):
-            return w_td
+        r0 = 1.0 / jax.lax.stop_gradient(model.contact_radius[0])
+        extras = (Extra(z0=sf.td_speed, spring=0, angle0=delta_mid(0.0), angle_coef=0.25 * h,
+                        residual=top_residual, tol=(r0, r0)),)
+        w_top = jnp.zeros(())
 
-    x0s = jnp.stack([ys.v, ys.w], axis=-1)
-    u_p, phi_p = mid(x0s)
-    geo = geometry(model, bm, u_p)
-    t_el_p, _ = spring_elastic(model, u_p, phi_p)
-    xb_p = model.bit_depth(bm, u_p)
-    _, _, d_p, k_wob_p = bit_forces(model, ys.s, xb_p, ys.v[-1], ys.w[-1])
-    fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
-    gravity = model.weight * geo.cos_inc
-
-    def bit(vb, wb):
-        ub = ys.u[-1] + 0.25 * h * (ys.v[-1] + vb) - 0.5 * db
-        xb = model.md_top0 + bm + model.string_length + ub
-        wob, tob, _, _ = bit_forces(model, ys.s, xb, vb, wb)
-        return -wob, -tob
-
-    def q1_of(w_td, w1, phi1):
-        """Torque of spring 1 at the midpoint / new velocities."""
-        return kt0 * (delta_mid(w_td) - phi1) + ct0 * (w_top(w_td) - w1)
-
-    def top_residual(w_td, w1):
-        phi1 = ys.phi[0] + 0.25 * h * (ys.w[0] + w1) - 0.5 * da
-        if td is None:
-            return w_td - w_set1
-        q1 = q1_of(w_td, w1, phi1)
-        tm, _, _ = td.motor_torque(w_set1, w_td, q1, sf.td_torque_filtered, sf.td_integral,
-                                   sf.td_excess, h)
-        return td.inertia * (w_td - sf.td_speed) - h * (tm - q1 - td.damping * w_td)
-
-    def residual(xx):
-        x = xx[1:]
-        w_td = xx[0, 1]
-        u, phi = mid(x)
-        v, w = x[:, 0], x[:, 1]
-        t_el, q_el = spring_elastic(model, u, phi)
-        q_el = q_el.at[0].add(kt0 * delta_mid(w_td))
-        t_d, q_d = spring_damping(model, v, w, v_blk1, w_top(w_td))
-        fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
-        ca, cq = contact_forces(model, geo, fn, v, w)
-        ba, bq = bit(v[-1], w[-1])
-        fa = (fa + gravity + ca).at[-1].add(ba)
-        fq = (fq + cq).at[-1].add(bq)
-        rs = jnp.stack([m * (v - ys.v) - h * fa, jz * (w - ys.w) - h * fq], axis=-1)
-        r0 = jnp.stack([xx[0, 0], top_residual(w_td, w[0])])
-        return jnp.concatenate([r0[None, :], rs], axis=0)
-
-    ka, kt = model.k_axial, model.k_torsion
-    ca_, ct_ = model.c_axial, model.c_torsion
-
-    def nxt(a):
-        return jnp.concatenate([a[1:], jnp.zeros(1)])
-
-    diag_a = m + h * (0.25 * h * (ka + nxt(ka)) + ca_ + nxt(ca_))
-    diag_t = jz + h * (0.25 * h * (kt + nxt(kt)) + ct_ + nxt(ct_))
-    off_a = -h * (0.25 * h * ka + ca_)
-    off_t = -h * (0.25 * h * kt + ct_)
-    lower = jnp.stack([off_a, off_t], axis=-1)
-    upper = jnp.concatenate([lower[1:], jnp.zeros((1, 2))], axis=0)
-    # element 1's coupling to the top: the block is not an unknown; the top drive is (or not)
-    top_on = 0.0 if td is None else 1.0
-    lower = lower.at[0].set(jnp.stack([0.0, top_on * off_t[0]]))
-    lower = jnp.concatenate([jnp.zeros((1, 2)), lower], axis=0)
-    base = jnp.zeros((model.n, 2, 2)).at[:, 0, 0].set(diag_a).at[:, 1, 1].set(diag_t)
-    jac_local = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
-        contact_forces_one(model, geo, fn, v, w, i)), argnums=(0, 1)))
-    jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
-    jac_top = jax.jacfwd(top_residual, argnums=(0, 1))
-    idx = jnp.arange(model.n)
-
-    def newton_update(xx):
-        x = xx[1:]
-        res = residual(xx)
-        jl = jac_local(x[:, 0], x[:, 1], idx)
-        jloc = jnp.stack([jl[0], jl[1]], axis=-1)
-        jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
-        d00, d01 = jac_top(xx[0, 1], x[0, 1])
-        diag0 = jnp.array([[1.0, 0.0], [0.0, 0.0]]).at[1, 1].set(d00)
-        a = jnp.concatenate([diag0[None], base - h * jloc], axis=0)
-        up = jnp.concatenate([jnp.stack([0.0, d01])[None, :], upper], axis=0)
-        from .solver import block_tridiagonal_solve
-
-        return block_tridiagonal_solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(lower),
-                                       jax.lax.stop_gradient(up), -res)
-
-    def finish(xx):
-        x = xx[1:]
-        w_td = xx[0, 1]
-        v1, w1 = x[:, 0], x[:, 1]
-        u1 = ys.u + 0.5 * h * (ys.v + v1) - db
-        phi1 = ys.phi + 0.5 * h * (ys.w + w1) - da
-        xb0 = model.md_top0 + b0 + model.string_length + ys.u[-1]
-        xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
-        rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
-        decay = -jnp.expm1(-rate * h)
-        vel = (xb1 - xb0) / h
-        ds = (xb0 - ys.s) * decay + vel * (h - decay / rate)
-        s1 = ys.s + smooth_relu(ds, model.doc_width * decay)
-        string = State(u=u1, phi=phi1, v=v1, w=w1, s=s1)
-        # top drive
+    def finish(string: State, x, z):
         if td is None:
             delta1, w_td1 = sf.td_angle, w_set1
             tm, excess, integral = sf.td_torque, sf.td_excess, sf.td_integral
         else:
-            _, phim = mid(x)
-            q1m = q1_of(w_td, w1[0], phim[0])
-            tm, raw, integral = td.motor_torque(w_set1, w_td, q1m, sf.td_torque_filtered,
-                                                sf.td_integral, sf.td_excess, h)
+            w_td = z[0]
+            phim0 = ys.phi[0] + 0.25 * h * (ys.w[0] + x[0, 1]) - 0.5 * da
+            q1m = kt0 * (delta_mid(w_td) - phim0) + ct0 * (w_td - x[0, 1])
+            tm, raw, integral = torque(w_td, q1m)
             excess = raw - tm
             delta1 = sf.td_angle + 0.5 * h * (sf.td_speed + w_td) - da
             w_td1 = w_td
@@ -489,61 +399,41 @@ def _controlled_system(model, drive, control: Control, t0, t1, y0: ControlledSta
         else:
             qf = sf.td_torque_filtered + (q1 - sf.td_torque_filtered) * (
                 -jnp.expm1(-h / td.torque_filter))
-        # autodriller
         if ad is None:
-            b_next, v_next = b1, drive.block_velocity(t1)
-            e_w, e_q = sf.wob_error, sf.torque_error
+            v_next = drive.block_velocity(t1)
+            e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
         else:
             e_w = ad.wob_set(t1) - (sf.hookload_off_bottom - hl)
             e_q = ad.torque_set(t1) - q1
+            e_p = _dp_error(model, drive, ad, t1, string)
             v_next = ad.update(t1, h, sf.block_velocity, drive.block_velocity(t1),
-                               sf.wob_error, sf.torque_error, e_w, e_q)
-            b_next = b1
+                               sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
         surf = SurfaceState(td_angle=delta1, td_speed=w_td1, td_integral=integral,
                             td_excess=excess, td_torque_filtered=qf, td_torque=tm,
-                            block_position=b_next, block_velocity=v_next, wob_error=e_w,
-                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom)
+                            block_position=block[1], block_velocity=v_next, wob_error=e_w,
+                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,
+                            dp_error=e_p)
         return ControlledState(string, surf)
 
-    xx0 = jnp.concatenate([jnp.stack([0.0, sf.td_speed])[None, :], x0s], axis=0)
-    return xx0, newton_update, finish
+    return StepHooks(ys, block, w_top, extras, finish)
+
+
+def _dp_error(model, drive, ad: Autodriller, t, y: State):
+    """ΔP set-point minus the motor's differential pressure (0 without a motor)."""
+    if model.motor is None:
+        return jnp.zeros(())
+    from . import motor as pdm
+
+    _, t_motor, q = motor_state(model, drive, t, y)
+    return ad.dp_set(t) - pdm.differential_pressure(pdm.pumps_on(q), t_motor, model.motor)
 
 
 def controlled_step(model, drive, control, t0, t1, y0: ControlledState, max_iterations=20,
                     rtol=1e-6, atol=1e-8):
-    """One step with surface control (same Newton strategy as
-    :func:`jaxdrill.solver.semi_implicit_step`: iterations on constants, one differentiable
-    update = implicit-function derivative). Returns (y1, err)."""
-    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0))
-    x0, update_c, _ = _controlled_system(*const)
-    r = jax.lax.stop_gradient(model.contact_radius)
-    r_ext = jnp.concatenate([r[:1], r])
-    guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
-    guard = jnp.concatenate([jnp.full((1, 2), jnp.inf), guard], axis=0)
-    guard = jax.lax.stop_gradient(guard)
-
-    def err_of(x, dx):
-        scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r_ext)
-        return jnp.max(jnp.abs(dx) / scale)
-
-    def cond(c):
-        k, _, err = c
-        return (k < max_iterations) & (err > 1.0)
-
-    def body(c):
-        k, x, _ = c
-        x_new = x + update_c(x)
-        flip = (x * x_new < 0) & (jnp.abs(x) > guard)
-        x_new = jnp.where(flip, 0.0, x_new)
-        return k + 1, x_new, err_of(x_new, x_new - x)
-
-    _, x_star, err = jax.lax.while_loop(cond, body, (0, x0, jnp.inf))
-    x_star = jax.lax.stop_gradient(x_star)
-    _, update, finish = _controlled_system(model, drive, control, t0, t1, y0)
-    x1 = x_star + update(x_star)
-    y1 = finish(x1)
-    finite = jnp.all(jnp.isfinite(x1)) & jnp.isfinite(y1.string.s)
-    return y1, jnp.where(finite, err, jnp.inf)
+    """One step with surface control: :func:`jaxdrill.solver.semi_implicit_step` with this
+    module's hooks. Returns (y1, err)."""
+    return semi_implicit_step(model, drive, t0, t1, y0, max_iterations, rtol, atol,
+                              control=control)
 
 
 def controlled_vector_field(t, y, args):
@@ -562,9 +452,10 @@ def controlled_channels(t, y: ControlledState, args):
     else:
         block, v_blk = sf.block_position, sf.block_velocity
     w_td = sf.td_speed if control.top_drive is not None else drive.rotary_speed(t)
-    t_el, q_el = spring_elastic(model, ys.u, ys.phi)
+    w_m = motor_state(model, drive, t, ys)[0] if model.motor is not None else None
+    t_el, q_el = spring_elastic(model, ys.u, ys.phi, ys.motor)
     q_el = q_el.at[0].add(model.k_torsion[0] * sf.td_angle)
-    t_d, q_d = spring_damping(model, ys.v, ys.w, v_blk, w_td)
+    t_d, q_d = spring_damping(model, ys.v, ys.w, v_blk, w_td, w_m)
     xb = model.bit_depth(block, ys.u)
     wob, tob, d, _ = bit_forces(model, ys.s, xb, ys.v[-1], ys.w[-1])
     tension = t_el + t_d
@@ -573,7 +464,7 @@ def controlled_channels(t, y: ControlledState, args):
     below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
     hookload = tension[0] + model.block_weight
     tm = sf.td_torque if control.top_drive is not None else torque[0]
-    return dict(
+    out = dict(
         hookload=hookload,
         surface_torque=torque[0],
         top_drive_speed=w_td,
@@ -581,7 +472,7 @@ def controlled_channels(t, y: ControlledState, args):
         block_position=block,
         top_drive_angle=drive.rotation(t) + sf.td_angle,
         bit_depth=xb,
-        hole_depth=jnp.maximum(ys.s, xb),
+        hole_depth=jnp.maximum(jnp.max(ys.s), xb),
         wob=wob,
         tob=tob,
         doc=d,
@@ -598,10 +489,17 @@ def controlled_channels(t, y: ControlledState, args):
         top_drive_integral=sf.td_integral,
         wob_estimate=sf.hookload_off_bottom - hookload,
     )
+    if model.motor is not None:
+        out.update(_motor_channels(model, drive, t, ys, w_m, torque))
+    return out
 
 
 def wrap_initial_state(model, drive, control, y0):
     """ControlledState from a string State (or pass a ControlledState through)."""
+    ad = control.autodriller
+    if ad is not None and ad.uses_dp and model.motor is None:
+        raise ValueError("autodriller: differential-pressure ('dp') mode needs a mud motor in "
+                         "the model (build_model(..., motor=MotorSpec(...)))")
     if isinstance(y0, ControlledState):
         return y0
     return ControlledState(y0, initial_surface_state(model, drive, control, y0))

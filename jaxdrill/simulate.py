@@ -129,12 +129,6 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     if y0 is None:
         model, y0 = place(model, hole_depth, wob0)
     term, channels_fn, args = vector_field, surface_channels, (model, drive)
-    if control is not None and model.surface_cells > 1:
-        raise ValueError("simulate: surface control with surface_cells > 1 is not available "
-                         "yet; use surface_cells=1 with control")
-    if control is not None and model.motor is not None:
-        raise ValueError("simulate: surface control with a mud motor is not available yet; "
-                         "use control=None (prescribed top drive) with a motor")
     if control is not None:
         from .control import controlled_channels, controlled_vector_field, wrap_initial_state
 

@@ -22,6 +22,13 @@ of the well-known overshoot cycle of sign-like functions when an element sticks.
 iteration has not converged after half the iteration budget (a root far across zero: a motor
 stalling, the stator backing off), Newton restarts from the old velocities without the guard.
 
+Extra unknowns. A few scalar unknowns that drive one spring's end (:class:`Extra`) are solved
+with the velocities by bordering the block-tridiagonal system with k rows and columns: one
+block-Thomas sweep with k + 1 right-hand sides, A Y = [−R, B], then the k x k Schur complement.
+The mud motor's rotor speed is one (re-solved exactly by bracketing for the current velocities
+before each update); surface control (:mod:`jaxdrill.control`) adds a dynamic top drive's speed
+through :class:`StepHooks`, which also give the block kinematics and the surface state's update.
+
 The rock surface s is advanced afterwards with the exact solution of ds/dt = a (z_bit − s)
 for z_bit linear over the step (stable for any h, and exact in steady drilling: DOC = ROP/RPS
 holds at any step size); it only advances forwards (no cutting off bottom).
@@ -33,7 +40,8 @@ last Newton iteration the update must be below ``rtol``/``atol``, otherwise the 
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Callable
+from typing import ClassVar, NamedTuple
 
 import diffrax
 import equinox as eqx
@@ -55,7 +63,8 @@ from .model import (
 )
 from .motor import rotor_speed, solve_motor_speed
 
-__all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
+__all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step", "Extra", "StepHooks",
+           "prescribed_hooks"]
 
 
 def _inv2(a):
@@ -69,9 +78,10 @@ def block_tridiagonal_solve(diag, lower, upper, rhs):
     """Solve a block-tridiagonal system with 2x2 diagonal blocks and diagonal off-diagonal blocks.
 
     Row i reads ``diag[i] @ x[i] + lower[i] * x[i-1] + upper[i] * x[i+1] = rhs[i]``
-    (``diag`` (N, 2, 2), ``lower``/``upper``/``rhs`` (N, 2); ``lower[0]`` and ``upper[-1]``
-    are ignored). Block Thomas algorithm, no pivoting: the Newton matrices here are block
-    diagonally dominant (mass plus dissipation).
+    (``diag`` (N, 2, 2), ``lower``/``upper`` (N, 2), ``rhs`` (N, 2) or (N, 2, m) for m
+    right-hand sides in one sweep; ``lower[0]`` and ``upper[-1]`` are ignored). Block Thomas
+    algorithm, no pivoting: the Newton matrices here are block diagonally dominant (mass plus
+    dissipation).
     """
     eye = jnp.eye(2)
 
@@ -81,88 +91,154 @@ def block_tridiagonal_solve(diag, lower, upper, rhs):
         s = d - lo[:, None] * cp_prev
         s_inv = _inv2(s)
         cp = s_inv * up[None, :]  # S⁻¹ diag(up)
-        dp = s_inv @ (b - lo * dp_prev)
+        dp = s_inv @ (b - (lo if b.ndim == 1 else lo[:, None]) * dp_prev)
         return (cp, dp), (cp, dp)
 
     lower = lower.at[0].set(0.0)
     upper = upper.at[-1].set(0.0)
-    _, (cps, dps) = jax.lax.scan(fwd, (0.0 * eye, jnp.zeros(2)), (diag, lower, upper, rhs))
+    _, (cps, dps) = jax.lax.scan(fwd, (0.0 * eye, jnp.zeros(rhs.shape[1:])),
+                                 (diag, lower, upper, rhs))
 
     def bwd(x_next, row):
         cp, dp = row
         x = dp - cp @ x_next
         return x, x
 
-    _, xs = jax.lax.scan(bwd, jnp.zeros(2), (cps, dps), reverse=True)
+    _, xs = jax.lax.scan(bwd, jnp.zeros(rhs.shape[1:]), (cps, dps), reverse=True)
     return xs
 
 
-def _system(model, drive, t0, t1, y0: State):
-    """The implicit equation of one step: (x0, wm0, newton_update(x, wm), finish(x, wm)).
+class Extra(NamedTuple):
+    """A bordered scalar unknown z of the implicit step, coupled into the torsional chain
+    through one spring: the spring's drive-side end turns at z, at the midpoint angle
+    ``angle0 + angle_coef * z`` (so its torque gains k_s (angle0 + angle_coef z) + c_s z).
 
-    x (N, 2) are the new velocities (v, ω); wm is the mud motor's rotor speed relative to the
-    stator over the step (a scalar; unused without a motor). The motor angle advances by the
-    implicit midpoint rule, θ₁ = θ₀ + h ω_m with ω_m = ω_r(Q, T(θ_mid)), T the spring torque below
-    the stator: one bordered row and column on the block-tridiagonal system, solved with two
-    block-Thomas solves (Sherman-Morrison style bordering)."""
+    ``residual(z, q_s)`` is its own equation (q_s the torque of that spring at the midpoint /
+    new velocities); ``resolve(q_s at z = 0, a)``, when given, returns the exact z for the
+    current velocities (a = ∂q_s/∂z), re-solved before each Newton update (the mud motor's
+    bracketed solve). ``tol`` = (w_a, w_r): the step converged in z when
+    |Δz| <= w_a atol + w_r rtol |z|."""
+
+    z0: jnp.ndarray
+    spring: int
+    angle0: jnp.ndarray
+    angle_coef: jnp.ndarray
+    residual: Callable
+    tol: tuple
+    resolve: Callable | None = None
+
+
+class StepHooks(NamedTuple):
+    """How the surface enters one implicit step (the prescribed drive, or surface control).
+
+    ``string``: the string State at t₀; ``block``: (b₀, b₁, b_mid, v_block(t₁)), the block
+    travel and velocity over the step; ``w_top``: the prescribed drive-side speed of spring 0
+    at t₁ (0 when an extra unknown drives it); ``extras``: bordered unknowns (:class:`Extra`);
+    ``finish(y1, x1, z1)``: the step's new state from the new string State, velocities and
+    extras."""
+
+    string: State
+    block: tuple
+    w_top: jnp.ndarray
+    extras: tuple = ()
+    finish: Callable | None = None
+
+
+def prescribed_hooks(model, drive, t0, t1, y0: State) -> StepHooks:
+    """The core simulator: block and top-drive rotation prescribed by ``drive``."""
+    del model
+    block = (drive.block_displacement(t0), drive.block_displacement(t1),
+             drive.block_displacement(0.5 * (t0 + t1)), drive.block_velocity(t1))
+    return StepHooks(y0, block, drive.rotary_speed(t1))
+
+
+def _system(model, drive, control, t0, t1, y0):
+    """The implicit equation of one step: ((x0, z0), newton_update(x, z), finish(x, z), tols);
+    finish returns (new state, new rock surface).
+
+    x (N, 2) are the new velocities (v, ω); z (k,) the bordered extra unknowns (:class:`Extra`):
+    the mud motor's rotor speed relative to the stator (the motor angle advances by the
+    implicit midpoint rule, θ₁ = θ₀ + h ω_m with ω_m = ω_r(Q, T(θ_mid))) and whatever the
+    surface hooks add (a dynamic top drive's speed). Each is one bordered row and column on the
+    block-tridiagonal system: A Y = [−R, B] by one block-Thomas sweep with k + 1 right-hand
+    sides, then the k x k Schur complement."""
+    hooks = (prescribed_hooks(model, drive, t0, t1, y0) if control is None
+             else control.step_hooks(model, drive, t0, t1, y0))
+    ys = hooks.string
     h = t1 - t0
-    b0, b1 = drive.block_displacement(t0), drive.block_displacement(t1)
+    b0, b1, bm, v_blk1 = hooks.block
+    w_top = hooks.w_top
     a0, a1 = drive.rotation(t0), drive.rotation(t1)
-    bm = drive.block_displacement(0.5 * (t0 + t1))
-    v_td1, w_td1 = drive.block_velocity(t1), drive.rotary_speed(t1)
     db, da = b1 - b0, a1 - a0
     m, jz = model.mass, model.inertia
+    ka, kt = model.k_axial, model.k_torsion
+    ca_, ct_ = model.c_axial, model.c_torsion
     has_motor = model.motor is not None
     flow1 = flow_at(drive, t1)
 
+    extras = tuple(hooks.extras)
+    if has_motor:
+        mp = model.motor
+        r_min = jnp.min(jax.lax.stop_gradient(model.contact_radius))
+        # initial motor speed: the motor law at the start of the step (not 0: a Newton start
+        # far from the root makes the bit's friction-like TOB law flip sign)
+        extras = (Extra(z0=motor_state(model, drive, t0, ys)[0], spring=mp.index,
+                        angle0=ys.motor, angle_coef=0.5 * h,
+                        residual=lambda wm, t: wm - rotor_speed(flow1, t, mp),
+                        tol=(1.0 / r_min, 1.0),
+                        resolve=lambda q0, a: solve_motor_speed(mp, flow1, q0, a)),) + extras
+    n_ext = len(extras)
+    n_hook = len(hooks.extras)
+
     # positions at the midpoint as functions of the unknown velocities
     def mid(x):
-        u = y0.u + 0.25 * h * (y0.v + x[:, 0]) - 0.5 * db
-        phi = y0.phi + 0.25 * h * (y0.w + x[:, 1]) - 0.5 * da
+        u = ys.u + 0.25 * h * (ys.v + x[:, 0]) - 0.5 * db
+        phi = ys.phi + 0.25 * h * (ys.w + x[:, 1]) - 0.5 * da
         return u, phi
 
-    def theta_mid(wm):
-        return y0.motor + 0.5 * h * wm if has_motor else None
-
     # lagged quantities at the predicted midpoint: geometry, normal force
-    x0 = jnp.stack([y0.v, y0.w], axis=-1)
-    # initial motor speed: the motor law at the start of the step (not 0: a Newton start far
-    # from the root makes the bit's friction-like TOB law flip sign)
-    wm0 = motor_state(model, drive, t0, y0)[0] if has_motor else jnp.zeros(())
+    x0 = jnp.stack([ys.v, ys.w], axis=-1)
+    z0 = jnp.stack([jnp.asarray(e.z0, float) for e in extras]) if n_ext else jnp.zeros(0)
     u_p, phi_p = mid(x0)
     geo = geometry(model, bm, u_p)
     t_el_p, _ = spring_elastic(model, u_p, phi_p)
     xb_p = model.bit_depth(bm, u_p)
-    _, _, d_p, k_wob_p = bit_forces(model, y0.s, xb_p, y0.v[-1], y0.w[-1])
+    _, _, d_p, k_wob_p = bit_forces(model, ys.s, xb_p, ys.v[-1], ys.w[-1])
     fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
     gravity = model.weight * geo.cos_inc
 
     def bit(vb, wb):  # bit reaction, through the midpoint bit depth
-        ub = y0.u[-1] + 0.25 * h * (y0.v[-1] + vb) - 0.5 * db
+        ub = ys.u[-1] + 0.25 * h * (ys.v[-1] + vb) - 0.5 * db
         xb = model.md_top0 + bm + model.string_length + ub
-        wob, tob, _, _ = bit_forces(model, y0.s, xb, vb, wb)
+        wob, tob, _, _ = bit_forces(model, ys.s, xb, vb, wb)
         return -wob, -tob
 
-    def residual(x, wm):
+    def springs(x, z):
+        """Spring tension and torque (elastic at the midpoint, dampers at the new speeds)."""
         u, phi = mid(x)
+        t_el, q_el = spring_elastic(model, u, phi)
+        t_d, q_d = spring_damping(model, x[:, 0], x[:, 1], v_blk1, w_top)
+        q = q_el + q_d
+        for i, e in enumerate(extras):
+            s = e.spring
+            q = q.at[s].add(kt[s] * (e.angle0 + e.angle_coef * z[i]) + ct_[s] * z[i])
+        return t_el + t_d, q
+
+    def residual(x, z):
         v, w = x[:, 0], x[:, 1]
-        t_el, q_el = spring_elastic(model, u, phi, theta_mid(wm))
-        t_d, q_d = spring_damping(model, v, w, v_td1, w_td1, wm if has_motor else None)
-        fa, fq = node_from_springs(t_el + t_d, q_el + q_d)
+        tension, q = springs(x, z)
+        fa, fq = node_from_springs(tension, q)
         ca, cq = contact_forces(model, geo, fn, v, w)
         ba, bq = bit(v[-1], w[-1])
         fa = (fa + gravity + ca).at[-1].add(ba)
         fq = (fq + cq).at[-1].add(bq)
-        res = jnp.stack([m * (v - y0.v) - h * fa, jz * (w - y0.w) - h * fq], axis=-1)
-        if not has_motor:
-            return res, jnp.zeros(()), jnp.zeros(())
-        t_motor = q_el[model.motor.index] + q_d[model.motor.index]
-        return res, wm - rotor_speed(flow1, t_motor, model.motor), t_motor
+        res = jnp.stack([m * (v - ys.v) - h * fa, jz * (w - ys.w) - h * fq], axis=-1)
+        if not n_ext:
+            return res, jnp.zeros(0), q
+        rz = jnp.stack([e.residual(z[i], q[e.spring]) for i, e in enumerate(extras)])
+        return res, rz, q
 
     # constant parts of the Newton matrix: mass, springs (through the midpoint), dampers
-    ka, kt = model.k_axial, model.k_torsion
-    ca_, ct_ = model.c_axial, model.c_torsion
-
     def nxt(a):
         return jnp.concatenate([a[1:], jnp.zeros(1)])
 
@@ -178,73 +254,91 @@ def _system(model, drive, t0, t1, y0: State):
     jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
     idx = jnp.arange(model.n)
     sg = jax.lax.stop_gradient
+    # bordering constants: columns ∂R/∂z (through spring s: ∂q_s/∂z = k_s c_z + c_s), the
+    # pattern of the rows ∂r_z/∂x = ∂r_z/∂q_s ∂q_s/∂x (e_s = −∂q_s/∂ω_s = ∂q_s/∂ω_{s−1}), and
+    # ∂q_s/∂z_k of the extras sharing a spring (for the corner ∂r_z/∂z)
+    dq_dz = [kt[e.spring] * e.angle_coef + ct_[e.spring] for e in extras]
+    col = jnp.zeros((model.n, 2, n_ext))
+    row_pat = jnp.zeros((n_ext, model.n, 2))
+    cross = jnp.zeros((n_ext, n_ext))
+    for i, e in enumerate(extras):
+        s, e_s = e.spring, kt[e.spring] * 0.25 * h + ct_[e.spring]
+        col = col.at[s, 1, i].add(-h * dq_dz[i])
+        row_pat = row_pat.at[i, s, 1].add(-e_s)
+        if s > 0:
+            col = col.at[s - 1, 1, i].add(h * dq_dz[i])
+            row_pat = row_pat.at[i, s - 1, 1].add(e_s)
+        for k, f in enumerate(extras):
+            if f.spring == s:
+                cross = cross.at[i, k].add(dq_dz[k])
+    col, row_pat, cross = sg(col), sg(row_pat), sg(cross)
 
-    def motor_speed(x):
-        """ω_m solving ω = ω_r(Q, T0 + a ω) exactly for the given velocities x (see
-        ``jaxdrill.motor.solve_motor_speed``)."""
-        j = model.motor.index
-        u, phi = mid(x)
-        _, q_el = spring_elastic(model, u, phi, theta_mid(0.0))
-        _, q_d = spring_damping(model, x[:, 0], x[:, 1], v_td1, w_td1, 0.0)
-        return solve_motor_speed(model.motor, flow1, q_el[j] + q_d[j],
-                                 kt[j] * 0.5 * h + ct_[j])
-
-    def newton_update(x, wm_in):
-        wm = motor_speed(x) if has_motor else wm_in
-        res, r_m, t_motor = residual(x, wm)
+    def newton_update(x, z_in):
+        z = z_in
+        for i, e in enumerate(extras):  # exact re-solve for the given velocities (motor)
+            if e.resolve is not None:
+                _, q0 = springs(x, z.at[i].set(0.0))
+                z = z.at[i].set(e.resolve(q0[e.spring], dq_dz[i]))
+        res, rz, q = residual(x, z)
         jl = jac_local(x[:, 0], x[:, 1], idx)
         jloc = jnp.stack([jl[0], jl[1]], axis=-1)  # (N, force, velocity)
         jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
         a, lo, up = sg(base - h * jloc), sg(lower), sg(upper)
-        if not has_motor:
-            return block_tridiagonal_solve(a, lo, up, -res), jnp.zeros(())
-        j = model.motor.index
-        fp = sg(jax.grad(rotor_speed, argnums=1)(flow1, t_motor, model.motor))  # dω_r/dT
-        dt_dwm = sg(kt[j] * 0.5 * h + ct_[j])  # ∂T/∂ω_m
-        e = sg(kt[j] * 0.25 * h + ct_[j])  # −∂T/∂ω_j = ∂T/∂ω_{j-1}
-        col = jnp.zeros((model.n, 2)).at[j, 1].add(-h * dt_dwm).at[j - 1, 1].add(h * dt_dwm)
-        row = jnp.zeros((model.n, 2)).at[j, 1].add(fp * e).at[j - 1, 1].add(-fp * e)
-        corner = 1.0 - fp * dt_dwm
-        y1 = block_tridiagonal_solve(a, lo, up, -res)
-        y2 = block_tridiagonal_solve(a, lo, up, col)
-        dwm = (-r_m - jnp.sum(row * y1)) / (corner - jnp.sum(row * y2))
-        # returned as the change from the caller's wm (the motor speed is re-solved each time)
-        return y1 - y2 * dwm, wm + dwm - wm_in
+        if not n_ext:
+            return block_tridiagonal_solve(a, lo, up, -res), z
+        dr = [jax.grad(e.residual, argnums=(0, 1))(z[i], q[e.spring])
+              for i, e in enumerate(extras)]
+        dr_dz = sg(jnp.stack([d[0] for d in dr]))
+        dr_dq = sg(jnp.stack([d[1] for d in dr]))
+        row = dr_dq[:, None, None] * row_pat
+        corner = jnp.diag(dr_dz) + dr_dq[:, None] * cross
+        y = block_tridiagonal_solve(a, lo, up, jnp.concatenate([-res[..., None], col], -1))
+        y_r, y_c = y[..., 0], y[..., 1:]
+        schur = corner - jnp.einsum("inc,ncj->ij", row, y_c)
+        g = -rz - jnp.einsum("inc,nc->i", row, y_r)
+        dz = g / schur[0, 0] if n_ext == 1 else jnp.linalg.solve(schur, g)
+        # dz returned as the change from the caller's z (re-solved extras included)
+        return y_r - y_c @ dz, z + dz - z_in
 
-    def finish(x, wm):
+    def finish(x, z):
         v1, w1 = x[:, 0], x[:, 1]
-        u1 = y0.u + 0.5 * h * (y0.v + v1) - db
-        phi1 = y0.phi + 0.5 * h * (y0.w + w1) - da
-        xb0 = model.md_top0 + b0 + model.string_length + y0.u[-1]
+        u1 = ys.u + 0.5 * h * (ys.v + v1) - db
+        phi1 = ys.phi + 0.5 * h * (ys.w + w1) - da
+        xb0 = model.md_top0 + b0 + model.string_length + ys.u[-1]
         xb1 = model.md_top0 + b1 + model.string_length + u1[-1]
         rate = model.n_blades * smooth_relu(w1[-1], model.omega_width) / (2 * jnp.pi)
         if model.surface_cells == 1:
             # rock surface: exact solution of ds/dt = a (z_bit − s), z_bit linear in the step
             decay = -jnp.expm1(-rate * h)  # 1 − exp(−a h)
             vel = (xb1 - xb0) / h
-            ds = (xb0 - y0.s) * decay + vel * (h - decay / rate)
-            s1 = y0.s + smooth_relu(ds, model.doc_width * decay)
+            ds = (xb0 - ys.s) * decay + vel * (h - decay / rate)
+            s1 = ys.s + smooth_relu(ds, model.doc_width * decay)
         else:
             # transport cells by backward Euler (a linear recurrence along the cells); the
             # blade writes the cut surface into the first cell
             ah = model.surface_cells * rate * h
-            ahead = y0.s[-1]
+            ahead = ys.s[-1]
             inflow = ahead + smooth_relu(xb1 - ahead, model.doc_width)
 
             def cell(up, s_old):
                 s_new = (s_old + ah * up) / (1.0 + ah)
                 return s_new, s_new
 
-            _, s1 = jax.lax.scan(cell, inflow, y0.s)
-        motor = y0.motor + h * wm if has_motor else None
-        return State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
+            _, s1 = jax.lax.scan(cell, inflow, ys.s)
+        motor = ys.motor + h * z[0] if has_motor else None
+        y1 = State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
+        if hooks.finish is None:
+            return y1, s1
+        return hooks.finish(y1, x, z[n_ext - n_hook:]), s1
 
-    return x0, wm0, newton_update, finish
+    tols = [e.tol for e in extras]
+    return (x0, z0), newton_update, finish, tols
 
 
-def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=30, rtol=1e-6,
-                       atol=1e-8):
-    """One step of the scheme described in the module docstring.
+def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, atol=1e-8,
+                       control=None):
+    """One step of the scheme described in the module docstring (``control``: surface
+    control, :mod:`jaxdrill.control`; y0 is then its ``ControlledState``).
 
     Newton iterates in a ``lax.while_loop`` on constants (no derivative flows through the
     iterations); the converged velocities then take one more Newton update with everything
@@ -255,17 +349,22 @@ def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=30, rtol=
     Returns (y1, err): ``err`` is the last Newton update in units of the tolerance (the step
     converged when err <= 1; inf when the state is not finite).
     """
-    const = jax.lax.stop_gradient((model, drive, t0, t1, y0))
-    x0, wm0, update_c, _ = _system(*const)
+    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0))
+    (x0, z0), update_c, _, tols = _system(*const)
     r = jax.lax.stop_gradient(model.contact_radius)
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
     guard = jax.lax.stop_gradient(guard)
-    r_min = jnp.min(r)
+    tol_a = jax.lax.stop_gradient(jnp.stack([jnp.asarray(t[0], float) for t in tols])
+                                  if tols else jnp.zeros(0))
+    tol_r = jax.lax.stop_gradient(jnp.stack([jnp.asarray(t[1], float) for t in tols])
+                                  if tols else jnp.zeros(0))
 
-    def err_of(x, dx, wm, dwm):
+    def err_of(x, dx, z, dz):
         scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r)
-        e_m = jnp.abs(dwm) / (atol / r_min + rtol * jnp.abs(wm))
-        return jnp.maximum(jnp.max(jnp.abs(dx) / scale), e_m)
+        e = jnp.max(jnp.abs(dx) / scale)
+        if not tols:
+            return e
+        return jnp.maximum(e, jnp.max(jnp.abs(dz) / (tol_a * atol + tol_r * rtol * jnp.abs(z))))
 
     # Newton with the sign guard first; if that has not converged after half the budget
     # (a true root far across zero, e.g. a stalling motor), restart from x0 without the guard
@@ -276,22 +375,23 @@ def semi_implicit_step(model, drive, t0, t1, y0: State, max_iterations=30, rtol=
         return (k < max_iterations) & (err > 1.0)
 
     def body(c):
-        k, x, wm, err = c
+        k, x, z, err = c
         restart = (k == switch) & (err > 1.0)
         x = jnp.where(restart, x0, x)
-        wm = jnp.where(restart, wm0, wm)
-        dx, dwm = update_c(x, wm)
+        z = jnp.where(restart, z0, z)
+        dx, dz = update_c(x, z)
         x_new = x + dx
         flip = (x * x_new < 0) & (jnp.abs(x) > guard) & (k < switch)
         x_new = jnp.where(flip, 0.0, x_new)
-        return k + 1, x_new, wm + dwm, err_of(x_new, x_new - x, wm + dwm, dwm)
+        return k + 1, x_new, z + dz, err_of(x_new, x_new - x, z + dz, dz)
 
-    _, x_star, wm_star, err = jax.lax.while_loop(cond, body, (0, x0, wm0, jnp.inf))
-    x_star, wm_star = jax.lax.stop_gradient((x_star, wm_star))
-    _, _, update, finish = _system(model, drive, t0, t1, y0)
-    dx, dwm = update(x_star, wm_star)  # differentiable, and one more (quadratic) update
-    y1 = finish(x_star + dx, wm_star + dwm)
-    finite = jnp.all(jnp.isfinite(y1.v)) & jnp.all(jnp.isfinite(y1.w)) & jnp.all(jnp.isfinite(y1.s))
+    _, x_star, z_star, err = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf))
+    x_star, z_star = jax.lax.stop_gradient((x_star, z_star))
+    _, update, finish, _ = _system(model, drive, control, t0, t1, y0)
+    dx, dz = update(x_star, z_star)  # differentiable, and one more (quadratic) update
+    x1, z1 = x_star + dx, z_star + dz
+    y1, s1 = finish(x1, z1)
+    finite = jnp.all(jnp.isfinite(x1)) & jnp.all(jnp.isfinite(z1)) & jnp.all(jnp.isfinite(s1))
     return y1, jnp.where(finite, err, jnp.inf)
 
 
@@ -307,8 +407,9 @@ class SemiImplicit(diffrax.AbstractSolver):
     """diffrax solver for :mod:`jaxdrill.model`: see the module docstring.
 
     Use with ``diffrax.ConstantStepSize`` (or ``StepTo``) and ``args = (model, drive)``, or
-    ``(model, drive, control)`` with surface control (:mod:`jaxdrill.control`: the top drive
-    is then row 0 of the Newton system); the term is the model's ``vector_field`` (used only
+    ``(model, drive, control)`` with surface control (:mod:`jaxdrill.control`: its
+    ``step_hooks`` give the block kinematics, a dynamic top drive's speed as a bordered extra
+    unknown, and the surface state's update); the term is the model's ``vector_field`` (used only
     for dense output of other solvers).
     """
 
@@ -327,15 +428,9 @@ class SemiImplicit(diffrax.AbstractSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del solver_state, made_jump
-        if len(args) == 3:  # (model, drive, control): surface control (jaxdrill.control)
-            from .control import controlled_step
-
-            y1, err = controlled_step(*args, t0, t1, y0, self.max_iterations, self.rtol,
-                                      self.atol)
-        else:
-            model, drive = args
-            y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations,
-                                         self.rtol, self.atol)
+        model, drive, control = args if len(args) == 3 else (*args, None)
+        y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
+                                     self.atol, control=control)
         result = diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
                                        diffrax.RESULTS.nonlinear_max_steps_reached)
         return y1, None, dict(y0=y0, y1=y1), None, result

@@ -164,8 +164,6 @@ def test_wob_autodriller_holds_the_set_point_and_switches_bumplessly():
     assert steps[0] <= 1.3 * steps[1]  # a smooth start (measured 3.7e-4, 3.3e-4, 2.9e-4 m/s)
     e_switch = 60e3 - float(r.wob_estimate[k])
     assert steps[0] < 0.01 * float(ad.kp_wob) * abs(e_switch)
-    with pytest.raises(NotImplementedError, match="mud motor"):
-        C.Autodriller([(0.0, "dp")])
 
 
 def test_gradients_wrt_controller_gains_match_finite_differences(friction_case):
@@ -186,3 +184,53 @@ def test_gradients_wrt_controller_gains_match_finite_differences(friction_case):
     fd = np.array([(f(x0 + 1e-4 * e) - f(x0 - 1e-4 * e)) / 2e-4 for e in np.eye(3)])
     assert np.all(np.abs(fd) > 1e-4)
     np.testing.assert_allclose(g, fd, rtol=1e-3)
+
+
+def _motor_case(surface_cells=1):
+    """1500 m string with the 6.75 in PDM in a vertical 7.875 in hole, 10 ksi rock; 30 rpm at
+    surface, 320 gpm (the rotor adds 89.6 rpm), ROP schedule 15 m/h."""
+    from jaxdrill import motor as pdm
+    from jaxdrill.examples_motor import SCOUT_675, _motor_string
+    from jaxdrill.units import to_si as si
+
+    m = jd.build_model(_motor_string(1489.0, 4, 7.875),
+                       straight_well(0.0, 2500.0, si(7.875, "in")),
+                       motor=pdm.MotorSpec.from_datasheet(**SCOUT_675), ccs=si(10.0, "ksi"),
+                       rayleigh_beta=0.05, surface_cells=surface_cells)
+    drive = jd.drive_from_phases([jd.Phase("drill", 40.0, si(15, "m_per_h"), si(30, "rpm"),
+                                           ramp=5.0, flow=si(320.0, "gpm"), flow_ramp=5.0)])
+    return m, drive
+
+
+def test_wob_autodriller_with_a_mud_motor_and_a_dynamic_top_drive():
+    """ROP mode, then WOB mode at 40 kN from 15 s, with a PI top drive: both the top-drive and
+    the rotor speed are bordered unknowns of the step. Measured at 32-40 s: WOB estimate
+    39.99 kN, bit WOB 39.4 kN, ΔP 2.46 MPa = C4 T, bit speed = stator + rotor speed."""
+    m, drive = _motor_case()
+    ad = C.Autodriller([(0.0, "rop"), (15.0, "wob")], wob_set=40e3)
+    r = jd.simulate(m, drive, 40.0, save_every=0.5,
+                    control=C.Control(top_drive=C.plain_pi(500.0, 3.0), autodriller=ad))
+    late = np.asarray(r.ts) > 32.0
+    assert np.mean(np.asarray(r.wob_estimate)[late]) == pytest.approx(40e3, rel=1e-2)
+    assert np.mean(np.asarray(r.wob)[late]) == pytest.approx(40e3, rel=3e-2)
+    assert np.mean(np.asarray(r.top_drive_speed)[late]) == pytest.approx(np.pi, rel=1e-2)
+    np.testing.assert_allclose(np.asarray(r.motor_dp)[late],
+                               float(m.motor.c4) * np.asarray(r.motor_torque)[late], rtol=1e-6)
+    assert float(r.motor_dp[-1]) > 1e6  # the motor works against the bit
+    np.testing.assert_allclose(np.asarray(r.bit_speed)[late],
+                               np.asarray(r.stator_speed + r.motor_speed)[late], rtol=2e-3)
+
+
+def test_dp_autodriller_holds_the_motor_differential_pressure():
+    """ΔP mode at 2 MPa from 15 s (rock surface with 3 transport cells): the mean motor ΔP over
+    32-40 s is within 1 % of the set-point (measured 1.999 MPa). Without a motor the mode is
+    refused."""
+    m, drive = _motor_case(surface_cells=3)
+    ad = C.Autodriller([(0.0, "rop"), (15.0, "dp")], dp_set=2.0e6)
+    r = jd.simulate(m, drive, 40.0, save_every=0.5, control=C.Control(autodriller=ad))
+    late = np.asarray(r.ts) > 32.0
+    assert np.mean(np.asarray(r.motor_dp)[late]) == pytest.approx(2.0e6, rel=1e-2)
+    assert float(r.rop[-1]) > float(drive.block_velocity(40.0))  # faster than the schedule
+    plain = jd.build_model(uniform_string(1000.0, 4), straight_well(0.0, 3000.0))
+    with pytest.raises(ValueError, match="mud motor"):
+        jd.simulate(plain, drive, 1.0, control=C.Control(autodriller=ad))
