@@ -80,14 +80,12 @@ from .drive import Schedule
 from .friction import smooth_relu
 from .model import (
     State,
-    _motor_channels,
-    bit_forces,
-    cut_rate,
     geometry,
     motor_state,
     spring_damping,
     spring_elastic,
     stiffness_matrices,
+    string_channels,
 )
 from .solver import Extra, StepHooks, semi_implicit_step
 
@@ -452,45 +450,15 @@ def controlled_channels(t, y: ControlledState, args):
     else:
         block, v_blk = sf.block_position, sf.block_velocity
     w_td = sf.td_speed if control.top_drive is not None else drive.rotary_speed(t)
-    w_m = motor_state(model, drive, t, ys)[0] if model.motor is not None else None
-    t_el, q_el = spring_elastic(model, ys.u, ys.phi, ys.motor)
-    q_el = q_el.at[0].add(model.k_torsion[0] * sf.td_angle)
-    t_d, q_d = spring_damping(model, ys.v, ys.w, v_blk, w_td, w_m)
-    xb = model.bit_depth(block, ys.u)
-    wob, tob, d, _ = bit_forces(model, ys.s, xb, ys.v[-1], ys.w[-1])
-    tension = t_el + t_d
-    torque = q_el + q_d
-    below_t = jnp.concatenate([tension[1:], -jnp.reshape(wob, (1,))])
-    below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
-    hookload = tension[0] + model.block_weight
-    tm = sf.td_torque if control.top_drive is not None else torque[0]
-    out = dict(
-        hookload=hookload,
-        surface_torque=torque[0],
-        top_drive_speed=w_td,
-        block_velocity=v_blk,
-        block_position=block,
-        top_drive_angle=drive.rotation(t) + sf.td_angle,
-        bit_depth=xb,
-        hole_depth=jnp.maximum(jnp.max(ys.s), xb),
-        wob=wob,
-        tob=tob,
-        doc=d,
-        bit_speed=ys.w[-1],
-        bit_velocity=ys.v[-1],
-        rop=cut_rate(model, d, ys.w[-1]),
-        element_velocity=ys.v,
-        element_speed=ys.w,
-        element_tension=0.5 * (tension + below_t),
-        element_torque=0.5 * (torque + below_q),
-        element_md=model.element_md(block, ys.u),
-        top_drive_torque=tm,
+    out = string_channels(model, drive, t, ys, block, v_blk, w_td, sf.td_angle)
+    hookload = out["hookload"]
+    out.update(
+        top_drive_torque=sf.td_torque if control.top_drive is not None
+        else out["surface_torque"],
         top_drive_speed_setpoint=drive.rotary_speed(t),
         top_drive_integral=sf.td_integral,
         wob_estimate=sf.hookload_off_bottom - hookload,
     )
-    if model.motor is not None:
-        out.update(_motor_channels(model, drive, t, ys, w_m, torque))
     return out
 
 

@@ -296,10 +296,17 @@ def vector_field(t, y: State, args):
 def surface_channels(t, y: State, args):
     """Output channels at time t (SI): the ``fn`` of ``diffrax.SaveAt``."""
     model, drive = args
-    block = drive.block_displacement(t)
-    v_td, w_td = drive.block_velocity(t), drive.rotary_speed(t)
+    return string_channels(model, drive, t, y, drive.block_displacement(t),
+                           drive.block_velocity(t), drive.rotary_speed(t))
+
+
+def string_channels(model: Model, drive, t, y: State, block, v_td, w_td, td_angle=0.0):
+    """Channels of a string state for given top-drive kinematics: block travel [m], block
+    velocity [m/s], top-drive speed [rad/s] and its angle ``td_angle`` [rad] relative to the
+    drive schedule (0 when prescribed; a controlled top drive lags or leads it)."""
     w_m = motor_state(model, drive, t, y)[0] if model.motor is not None else None
     t_el, q_el = spring_elastic(model, y.u, y.phi, y.motor)
+    q_el = q_el.at[0].add(model.k_torsion[0] * td_angle)
     t_d, q_d = spring_damping(model, y.v, y.w, v_td, w_td, w_m)
     xb = model.bit_depth(block, y.u)
     wob, tob, d, _ = bit_forces(model, y.s, xb, y.v[-1], y.w[-1])
@@ -314,7 +321,7 @@ def surface_channels(t, y: State, args):
         top_drive_speed=w_td,
         block_velocity=v_td,
         block_position=block,
-        top_drive_angle=drive.rotation(t),
+        top_drive_angle=drive.rotation(t) + td_angle,
         bit_depth=xb,
         hole_depth=jnp.maximum(jnp.max(y.s), xb),
         wob=wob,
