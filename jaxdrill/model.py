@@ -111,6 +111,8 @@ class Model(eqx.Module):
     n_blades: int = eqx.field(static=True, default=1)
     motor: MotorParams | None = None  # a PDM in the BHA (jaxdrill.motor), or none
     surface_cells: int = eqx.field(static=True, default=1)  # rock-surface transport cells
+    # cells of the blades on a full-revolution surface chain (asymmetric blades), or None
+    blade_cells: tuple | None = eqx.field(static=True, default=None)
 
     @property
     def n(self) -> int:
@@ -241,12 +243,35 @@ def bit_forces(model: Model, s, bit_depth, v_bit, w_bit):
 
     With n_b blades the depth of cut per revolution is n_b d (the seed's DOC), so the cutting
     forces are k_WOB n_b d and k_TQ n_b d."""
+    nb = model.n_blades
+    if model.blade_cells is not None:
+        return _bit_forces_asymmetric(model, s, bit_depth, v_bit, w_bit)
     s = surface_ahead(model, s)
     k_wob, k_tq = model.rock(jnp.maximum(s, bit_depth))
-    nb = model.n_blades
     wob, tob, d = bitlaw.bit_reaction(bit_depth - s, v_bit, w_bit, nb * k_wob, nb * k_tq,
                                       model.c_bit, model.doc_width, model.omega_width)
     return wob, tob, d, nb * k_wob
+
+
+def blade_cuts(model: Model, s, bit_depth):
+    """Asymmetric blades: (penetration of each blade into the surface arriving at it [m],
+    the arriving surfaces). The surface arriving at the blade in cell c is cell c − 1
+    (cyclic)."""
+    idx = jnp.asarray(model.blade_cells)
+    arriving = s[(idx - 1) % model.surface_cells]
+    return bit_depth - arriving, arriving
+
+
+def _bit_forces_asymmetric(model: Model, s, bit_depth, v_bit, w_bit):
+    """Sum of the blades' cutting forces, each blade at its own depth of cut (Richard, Germay &
+    Detournay 2007, unequal blade spacing). Returns the mean cut per blade like the symmetric
+    law, so DOC per revolution = n_b × mean."""
+    nb = model.n_blades
+    k_wob, k_tq = model.rock(jnp.maximum(jnp.max(s), bit_depth))
+    pen, _ = blade_cuts(model, s, bit_depth)
+    wob, tob, d = bitlaw.bit_reaction(pen, v_bit, w_bit, k_wob, k_tq, model.c_bit / nb,
+                                      model.doc_width, model.omega_width)
+    return jnp.sum(wob), jnp.sum(tob), jnp.mean(d), nb * k_wob
 
 
 def cut_rate(model: Model, d, w_bit):
@@ -254,7 +279,7 @@ def cut_rate(model: Model, d, w_bit):
     return model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi) * d
 
 
-def surface_rate(model: Model, s, d, w_bit):
+def surface_rate(model: Model, s, d, w_bit, bit_depth=None):
     """ds/dt of the rock-surface state.
 
     One cell: ds/dt = n_b ω⁺ d / 2π. With M cells the surface between two blades is carried
@@ -263,10 +288,19 @@ def surface_rate(model: Model, s, d, w_bit):
     to its upstream neighbour at a = M n_b ω⁺ / 2π; the blade writes the cut surface
     s_ahead + d into the first cell. M = 1 is the first-order model above; as M grows the
     chain tends to the pure delay of Richard, Germay & Detournay (2007), d(t) = z(t) − z(t − t_N),
-    t_N the time to turn 2π / n_b. Steady DOC = ROP / RPS holds for any M."""
+    t_N the time to turn 2π / n_b. Steady DOC = ROP / RPS holds for any M. With unequal blade
+    angles (``blade_cells``) the chain covers the whole revolution and each blade writes its
+    cut at its own cell (``bit_depth`` [m] is then needed)."""
     if model.surface_cells == 1:
         return cut_rate(model, d, w_bit)
-    a = model.surface_cells * model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi)
+    omega = smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi)
+    if model.blade_cells is not None:  # full revolution, blades write at their cells
+        upstream = jnp.roll(s, 1)
+        pen, arriving = blade_cuts(model, s, bit_depth)
+        cut = arriving + smooth_relu(pen, model.doc_width)
+        upstream = upstream.at[jnp.asarray(model.blade_cells)].set(cut)
+        return model.surface_cells * omega * (upstream - s)
+    a = model.surface_cells * model.n_blades * omega
     upstream = jnp.concatenate([jnp.reshape(s[-1] + d, (1,)), s[:-1]])
     return a * (upstream - s)
 
@@ -290,7 +324,7 @@ def vector_field(t, y: State, args):
     fa = fa.at[-1].add(-wob)
     fq = fq.at[-1].add(-tob)
     return State(u=y.v - v_td, phi=y.w - w_td, v=fa / model.mass, w=fq / model.inertia,
-                 s=surface_rate(model, y.s, d, y.w[-1]), motor=w_m)
+                 s=surface_rate(model, y.s, d, y.w[-1], xb), motor=w_m)
 
 
 def surface_channels(t, y: State, args):
@@ -390,6 +424,7 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
                 v_stribeck=0.05, v_reg=1e-3, c_bh_total=7500.0, c_bh_axial_total=None,
                 rayleigh_beta=2e-3, c_bit=0.0, doc_width=1e-6, omega_width=1e-2,
                 motor: MotorSpec | None = None, spp_coefficient=0.0, surface_cells=1,
+                blade_angles=None,
                 block_weight=0.0, geometry_step=None) -> Model:
     """Discretise ``string`` in ``well`` into a :class:`Model`.
 
@@ -474,7 +509,23 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
         n_blades=int(string.bit.blades),
         motor=_place_motor(string, el, motor, spp_coefficient),
         surface_cells=_cells(surface_cells),
+        blade_cells=_blade_cells(blade_angles, surface_cells, string.bit.blades),
     )
+
+
+def _blade_cells(angles, cells, blades):
+    """Cells of unequally spaced blades on a full-revolution chain of ``cells`` cells."""
+    if angles is None:
+        return None
+    a = np.mod(np.asarray(angles, dtype=float), 2 * np.pi)
+    if a.ndim != 1 or a.size != blades:
+        raise ValueError(f"blade_angles: give one angle [rad] per blade ({blades} blades)")
+    c = np.round(a / (2 * np.pi) * cells).astype(int) % cells
+    if len(set(c.tolist())) != c.size or cells < 4 * blades:
+        raise ValueError("blade_angles: blades fall in the same surface cell; raise "
+                         f"surface_cells (now {cells}; use at least 4 per blade and more for "
+                         "close blades)")
+    return tuple(sorted(c.tolist()))
 
 
 def _cells(m):

@@ -129,6 +129,11 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
         Field("diameter", "length", "bit diameter", check=">0"),
         Field("blades", "int", "number of blades (cuts per revolution)", 1, ">0"),
         Field("mass", "mass", "bit mass, lumped into the last element", 0.0, ">=0"),
+        Field("surface_cells", "int", "rock-surface transport cells between blades (1: the "
+              "first-order law; more: tends to the blade-to-blade delay); with blade_angles, "
+              "cells per revolution", 1, ">0"),
+        Field("blade_angles", "angle", "angles of unequally spaced blades, one per blade "
+              "(needs surface_cells >= 4 per blade); default: equal spacing", array=True),
     ),
     "friction": (
         Field("mu_s_cased", "number", "static friction coefficient in casing", 0.25, ">=0"),
@@ -765,6 +770,7 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
         raise ScenarioError("phase: missing; give the surface drive as [[phase]] tables "
                             "(operation, duration_s, ...) or a [drive] log")
 
+    kw.update(surface_cells=bit["surface_cells"], blade_angles=bit["blade_angles"])
     spec, spp_k = _motor(data, string, phases)
     if spec is not None:
         kw.update(motor=spec, spp_coefficient=spp_k)

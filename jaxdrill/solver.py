@@ -313,7 +313,7 @@ def _system(model, drive, control, t0, t1, y0):
             vel = (xb1 - xb0) / h
             ds = (xb0 - ys.s) * decay + vel * (h - decay / rate)
             s1 = ys.s + smooth_relu(ds, model.doc_width * decay)
-        else:
+        elif model.blade_cells is None:
             # transport cells by backward Euler (a linear recurrence along the cells); the
             # blade writes the cut surface into the first cell
             ah = model.surface_cells * rate * h
@@ -325,6 +325,20 @@ def _system(model, drive, control, t0, t1, y0):
                 return s_new, s_new
 
             _, s1 = jax.lax.scan(cell, inflow, ys.s)
+        else:
+            # unequal blades: the chain covers a revolution (cyclic; the wrap-around cell is
+            # taken from the old state) and each blade writes its cut at its own cell
+            ah = model.surface_cells * rate / model.n_blades * h
+            is_blade = jnp.zeros(model.surface_cells, bool).at[
+                jnp.asarray(model.blade_cells)].set(True)
+
+            def cell(prev, c):
+                s_old, blade = c
+                up = jnp.where(blade, prev + smooth_relu(xb1 - prev, model.doc_width), prev)
+                s_new = (s_old + ah * up) / (1.0 + ah)
+                return s_new, s_new
+
+            _, s1 = jax.lax.scan(cell, ys.s[-1], (ys.s, is_blade))
         motor = ys.motor + h * z[0] if has_motor else None
         y1 = State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
         if hooks.finish is None:
