@@ -71,7 +71,7 @@ def test_parquet_without_pyarrow_is_a_clear_error(tiny_toml, tmp_path, capsys):
     pytest.importorskip("pandas")
     try:
         import pyarrow  # noqa: F401
-        pytest.skip("pyarrow installed")
+        pytest.skip("pyarrow is installed here; this test checks the message shown without it")
     except ImportError:
         pass
     rc = main(["simulate", str(tiny_toml), "--out", str(tmp_path), "--format", "parquet"])
