@@ -41,29 +41,13 @@ from jaxdrill.plots import element_labels, save_standard_plots
 from jaxdrill.scenario import load_scenario, parse_scenario
 from jaxdrill.units import from_si, to_si
 
-HERE = Path(__file__).resolve().parent
-SCEN = HERE.parents[1] / "datasets" / "scenarios"
-OUT = HERE / "out"
-RPM = 60 / (2 * np.pi)
-CC = "corral_canyon_7875in_motor_"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import CC, OUT, RPM, SCEN, _peak, _psi, _w  # noqa: E402
+from run import _rock_stats as _rock_stats_rop  # noqa: E402
+
 T_WOB = {"corral": 100.0, "poker": 25.0}  # start of WOB mode [s]
 V_MAX_FACTOR = 3.0
 SOFT_GAINS = {"kp_wob": 1e-6, "ki_wob": 2e-7}  # (c) once more with gains / 5, / 10
-
-
-def _w(t, x, a, b, f=np.mean):
-    sel = (t >= a) & (t <= b)
-    return float(f(x[sel]))
-
-
-def _peak(t, x, a, b):
-    sel = (t >= a) & (t <= b)
-    k = int(np.argmax(x[sel]))
-    return float(x[sel][k]), float(t[sel][k])
-
-
-def _psi(x):
-    return float(from_si(x, "psi"))
 
 
 def _run(sc, name, control=None):
@@ -215,22 +199,14 @@ def case_c_and_f(which=("c", "f")):
 
 
 def _rock_stats(t, ch, j, a=450.0, b=550.0):
-    def amp(x):
-        sel = (t >= a) & (t <= b)
-        return float(0.5 * (np.max(x[sel]) - np.min(x[sel])))
-    return {"surface_torque_amp_N_m": amp(ch["surface_torque"]),
-            "stator_top_torque_amp_N_m": amp(ch["element_torque"][:, j - 1]),
-            "tob_amp_N_m": amp(ch["tob"]), "tob_mean_N_m": _w(t, ch["tob"], a, b),
-            "bit_rpm_amp": amp(ch["bit_speed"]) * RPM,
-            "stator_rpm_amp": amp(ch["stator_speed"]) * RPM,
-            "hookload_mean_kN": _w(t, ch["hookload"], a, b) / 1e3,
-            "wob_mean_kN": _w(t, ch["wob"], a, b) / 1e3,
-            "wob_estimate_mean_kN": _w(t, ch["wob_estimate"], a, b) / 1e3,
-            "block_mean_m_per_h": _w(t, ch["block_velocity"], a, b) * 3600,
-            "block_stopped_s": float(np.sum(ch["block_velocity"][(t >= a) & (t <= b)] * 3600
-                                            < 0.5) * (t[1] - t[0])),
-            "dp_mean_psi": _psi(_w(t, ch["motor_dp"], a, b)),
-            "rop_mean_m_per_h": _w(t, ch["rop"], a, b) * 3600}
+    """run.py's rocking statistics plus the autodriller's view (surface WOB, block speed)."""
+    sel = (t >= a) & (t <= b)
+    return _rock_stats_rop(t, ch, j, a, b) | {
+        "wob_estimate_mean_kN": _w(t, ch["wob_estimate"], a, b) / 1e3,
+        "block_mean_m_per_h": _w(t, ch["block_velocity"], a, b) * 3600,
+        "block_stopped_s": float(np.sum(ch["block_velocity"][sel] * 3600 < 0.5)
+                                 * (t[1] - t[0])),
+    }
 
 
 def _poker_metrics(t, ch, top=1040.3, base=1041.3):
