@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -123,10 +124,11 @@ class Model(eqx.Module):
         """Unit tangent at measured depth(s) ``md`` by linear interpolation of the table."""
         x = (md - self.geo_md0) / self.geo_step
         g = self.geo_tangent.shape[0]
-        k = jnp.clip(jnp.floor(x), 0, g - 2).astype(jnp.int32)
+        k = jnp.clip(jnp.floor(jax.lax.stop_gradient(x)), 0, g - 2).astype(jnp.int32)
         f = jnp.clip(x - k, 0.0, 1.0)[..., None]
-        t = (1.0 - f) * self.geo_tangent[k] + f * self.geo_tangent[k + 1]
-        return t / jnp.linalg.norm(t, axis=-1, keepdims=True)
+        t0 = self.geo_tangent[k]
+        t = t0 + f * (self.geo_tangent[k + 1] - t0)
+        return t * jax.lax.rsqrt(jnp.sum(t * t, axis=-1, keepdims=True))
 
     def element_md(self, block, u):
         """Centre MD of each element [m] given block travel and relative displacement."""
@@ -160,9 +162,7 @@ class Geometry(NamedTuple):
 def geometry(model: Model, block, u) -> Geometry:
     md = model.element_md(block, u)
     half = 0.5 * model.length
-    t_top = model.tangent(md - half)
-    t_bot = model.tangent(md + half)
-    t_mid = model.tangent(md)
+    t_top, t_bot, t_mid = model.tangent(jnp.stack([md - half, md + half, md]))  # one lookup
     cos_inc = t_mid[:, 2]
     glat = jnp.array([0.0, 0.0, 1.0]) - cos_inc[:, None] * t_mid
     mu_s, mu_k = model.mu(md)

@@ -47,6 +47,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 
 from .friction import contact_friction, smooth_relu
 from .model import (
@@ -67,13 +68,72 @@ __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step", "Ext
            "prescribed_hooks"]
 
 
-def _inv2(a):
-    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    adj = jnp.stack([jnp.stack([a[..., 1, 1], -a[..., 0, 1]], -1),
-                     jnp.stack([-a[..., 1, 0], a[..., 0, 0]], -1)], -2)
-    return adj / det[..., None, None]
+# strings of up to this many elements take the tangent substitution unrolled (straight-line
+# code): a loop whose carry holds many tangents is not fused into one kernel on CPU, and its
+# per-iteration overhead then dominates a forward-mode Jacobian
+UNROLL_TANGENT_MAX_N = 64
 
 
+def _factor(diag, lower, upper):
+    """Block LU of the block-tridiagonal matrix: S_i⁻¹ (N, 4) and C_i = S_i⁻¹ U_i (N, 4), with
+    S_i = D_i − L_i C_{i−1} (row-major 2x2 entries)."""
+
+    def fwd(carry, row):
+        c00, c01, c10, c11 = carry
+        d, lo, up = row
+        s00 = d[0, 0] - lo[0] * c00
+        s01 = d[0, 1] - lo[0] * c01
+        s10 = d[1, 0] - lo[1] * c10
+        s11 = d[1, 1] - lo[1] * c11
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        c = (i00 * up[0], i01 * up[1], i10 * up[0], i11 * up[1])
+        return c, (jnp.stack([i00, i01, i10, i11]), jnp.stack(c))
+
+    z = jnp.zeros((), diag.dtype)
+    _, (sinv, cs) = jax.lax.scan(fwd, (z, z, z, z), (diag, lower, upper))
+    return sinv, cs
+
+
+def _substitute(sinv, cs, lower, rhs, unroll=1):
+    """Forward substitution y_i = S_i⁻¹ (b_i − L_i y_{i−1}), then back x_i = y_i − C_i x_{i+1};
+    rhs (N, 2, ...). One array per carry and per output."""
+    extra = rhs.ndim - 2
+
+    def col(a):  # per-row coefficients (2,) against the rhs rows (2, ...)
+        return a.reshape(a.shape + (1,) * extra)
+
+    def fwd(y_prev, row):
+        b, a, lo = row
+        r = b - col(lo) * y_prev
+        y = jnp.stack([a[0] * r[0] + a[1] * r[1], a[2] * r[0] + a[3] * r[1]])
+        return y, y
+
+    zr = jnp.zeros(rhs.shape[1:], rhs.dtype)
+    _, ys = jax.lax.scan(fwd, zr, (rhs, sinv, lower), unroll=unroll)
+
+    def bwd(x_next, row):
+        y, c = row
+        x = y - jnp.stack([c[0] * x_next[0] + c[1] * x_next[1],
+                           c[2] * x_next[0] + c[3] * x_next[1]])
+        return x, x
+
+    _, xs = jax.lax.scan(bwd, zr, (ys, cs), reverse=True, unroll=unroll)
+    return xs
+
+
+def _matvec(diag, lower, upper, x):
+    """The block-tridiagonal matrix times x (N, 2, ...)."""
+    extra = x.ndim - 2
+    lo = lower.reshape(lower.shape + (1,) * extra)
+    up = upper.reshape(upper.shape + (1,) * extra)
+    zero = jnp.zeros_like(x[:1])
+    below = jnp.concatenate([zero, x[:-1]])
+    above = jnp.concatenate([x[1:], zero])
+    return jnp.einsum("nij,nj...->ni...", diag, x) + lo * below + up * above
+
+
+@jax.custom_jvp
 def block_tridiagonal_solve(diag, lower, upper, rhs):
     """Solve a block-tridiagonal system with 2x2 diagonal blocks and diagonal off-diagonal blocks.
 
@@ -81,31 +141,39 @@ def block_tridiagonal_solve(diag, lower, upper, rhs):
     (``diag`` (N, 2, 2), ``lower``/``upper`` (N, 2), ``rhs`` (N, 2) or (N, 2, m) for m
     right-hand sides in one sweep; ``lower[0]`` and ``upper[-1]`` are ignored). Block Thomas
     algorithm, no pivoting: the Newton matrices here are block diagonally dominant (mass plus
-    dissipation).
+    dissipation). The 2x2 algebra is written out element by element (no small matrix
+    products: on CPU each would be a separate kernel, and the sweep runs inside every step).
+
+    Derivative: x' = A⁻¹ (b' − A' x), reusing the factors; for N up to
+    ``UNROLL_TANGENT_MAX_N`` the tangent substitution is unrolled.
     """
-    eye = jnp.eye(2)
-
-    def fwd(carry, row):
-        cp_prev, dp_prev = carry
-        d, lo, up, b = row
-        s = d - lo[:, None] * cp_prev
-        s_inv = _inv2(s)
-        cp = s_inv * up[None, :]  # S⁻¹ diag(up)
-        dp = s_inv @ (b - (lo if b.ndim == 1 else lo[:, None]) * dp_prev)
-        return (cp, dp), (cp, dp)
-
     lower = lower.at[0].set(0.0)
     upper = upper.at[-1].set(0.0)
-    _, (cps, dps) = jax.lax.scan(fwd, (0.0 * eye, jnp.zeros(rhs.shape[1:])),
-                                 (diag, lower, upper, rhs))
+    sinv, cs = _factor(diag, lower, upper)
+    return _substitute(sinv, cs, lower, rhs)
 
-    def bwd(x_next, row):
-        cp, dp = row
-        x = dp - cp @ x_next
-        return x, x
 
-    _, xs = jax.lax.scan(bwd, jnp.zeros(rhs.shape[1:]), (cps, dps), reverse=True)
-    return xs
+def _block_tridiagonal_solve_jvp(primals, tangents):
+    diag, lower, upper, rhs = primals
+    d_diag, d_lower, d_upper, d_rhs = tangents
+    lower = lower.at[0].set(0.0)
+    upper = upper.at[-1].set(0.0)
+    sinv, cs = _factor(diag, lower, upper)
+    x = _substitute(sinv, cs, lower, rhs)
+    b = _instantiate(d_rhs, rhs)
+    if not all(isinstance(t, SymbolicZero) for t in (d_diag, d_lower, d_upper)):
+        d_diag, d_lower, d_upper = (_instantiate(t, p) for t, p in zip(
+            (d_diag, d_lower, d_upper), (diag, lower, upper)))
+        b = b - _matvec(d_diag, d_lower.at[0].set(0.0), d_upper.at[-1].set(0.0), x)
+    unroll = True if diag.shape[0] <= UNROLL_TANGENT_MAX_N else 1
+    return x, _substitute(sinv, cs, lower, b, unroll=unroll)
+
+
+def _instantiate(t, like):
+    return jnp.zeros_like(like) if isinstance(t, SymbolicZero) else t
+
+
+block_tridiagonal_solve.defjvp(_block_tridiagonal_solve_jvp, symbolic_zeros=True)
 
 
 class Extra(NamedTuple):
@@ -207,11 +275,14 @@ def _system(model, drive, control, t0, t1, y0):
     fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
     gravity = model.weight * geo.cos_inc
 
-    def bit(vb, wb):  # bit reaction, through the midpoint bit depth
-        ub = ys.u[-1] + 0.25 * h * (ys.v[-1] + vb) - 0.5 * db
-        xb = model.md_top0 + bm + model.string_length + ub
-        wob, tob, _, _ = bit_forces(model, ys.s, xb, vb, wb)
+    def bit_of(mdl, s, u_end, v_end, vb, wb):  # bit reaction, through the midpoint bit depth
+        ub = u_end + 0.25 * h * (v_end + vb) - 0.5 * db
+        xb = mdl.md_top0 + bm + mdl.string_length + ub
+        wob, tob, _, _ = bit_forces(mdl, s, xb, vb, wb)
         return -wob, -tob
+
+    def bit(vb, wb):
+        return bit_of(model, ys.s, ys.u[-1], ys.v[-1], vb, wb)
 
     def springs(x, z):
         """Spring tension and torque (elastic at the midpoint, dampers at the new speeds)."""
@@ -224,14 +295,16 @@ def _system(model, drive, control, t0, t1, y0):
             q = q.at[s].add(kt[s] * (e.angle0 + e.angle_coef * z[i]) + ct_[s] * z[i])
         return t_el + t_d, q
 
+    at_bit = jnp.zeros(model.n).at[-1].set(1.0)
+
     def residual(x, z):
         v, w = x[:, 0], x[:, 1]
         tension, q = springs(x, z)
         fa, fq = node_from_springs(tension, q)
         ca, cq = contact_forces(model, geo, fn, v, w)
         ba, bq = bit(v[-1], w[-1])
-        fa = (fa + gravity + ca).at[-1].add(ba)
-        fq = (fq + cq).at[-1].add(bq)
+        fa = fa + gravity + ca + ba * at_bit  # (one-hot sums fuse; a scatter does not)
+        fq = fq + cq + bq * at_bit
         res = jnp.stack([m * (v - ys.v) - h * fa, jz * (w - ys.w) - h * fq], axis=-1)
         if not n_ext:
             return res, jnp.zeros(0), q
@@ -249,11 +322,14 @@ def _system(model, drive, control, t0, t1, y0):
     lower = jnp.stack([off_a, off_t], axis=-1)
     upper = jnp.concatenate([lower[1:], jnp.zeros((1, 2))], axis=0)
     base = jnp.zeros((model.n, 2, 2)).at[:, 0, 0].set(diag_a).at[:, 1, 1].set(diag_t)
-    jac_local = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
-        contact_forces_one(model, geo, fn, v, w, i)), argnums=(0, 1)))
-    jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit(vb, wb)), argnums=(0, 1))
-    idx = jnp.arange(model.n)
+    # the Newton matrix is a constant (its inputs are stopped: no tangent work through it)
     sg = jax.lax.stop_gradient
+    m_c, geo_c, fn_c, s_c, u_c, v_c = sg((model, geo, fn, ys.s, ys.u[-1], ys.v[-1]))
+    jac_local = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
+        contact_forces_one(m_c, geo_c, fn_c, v, w, i)), argnums=(0, 1)))
+    jac_bit = jax.jacfwd(lambda vb, wb: jnp.stack(bit_of(m_c, s_c, u_c, v_c, vb, wb)),
+                         argnums=(0, 1))
+    idx = jnp.arange(model.n)
     # bordering constants: columns ∂R/∂z (through spring s: ∂q_s/∂z = k_s c_z + c_s), the
     # pattern of the rows ∂r_z/∂x = ∂r_z/∂q_s ∂q_s/∂x (e_s = −∂q_s/∂ω_s = ∂q_s/∂ω_{s−1}), and
     # ∂q_s/∂z_k of the extras sharing a spring (for the corner ∂r_z/∂z)
@@ -280,9 +356,10 @@ def _system(model, drive, control, t0, t1, y0):
                 _, q0 = springs(x, z.at[i].set(0.0))
                 z = z.at[i].set(e.resolve(q0[e.spring], dq_dz[i]))
         res, rz, q = residual(x, z)
-        jl = jac_local(x[:, 0], x[:, 1], idx)
+        xs = sg(x)  # the Newton matrix is a constant: no tangent work through it
+        jl = jac_local(xs[:, 0], xs[:, 1], idx)
         jloc = jnp.stack([jl[0], jl[1]], axis=-1)  # (N, force, velocity)
-        jloc = jloc.at[-1].add(jnp.stack(jac_bit(x[-1, 0], x[-1, 1]), axis=-1))
+        jloc = jloc.at[-1].add(jnp.stack(jac_bit(xs[-1, 0], xs[-1, 1]), axis=-1))
         a, lo, up = sg(base - h * jloc), sg(lower), sg(upper)
         if not n_ext:
             return block_tridiagonal_solve(a, lo, up, -res), z

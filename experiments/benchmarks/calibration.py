@@ -96,7 +96,7 @@ def _timed(f, *a, reps=1):
 
 
 def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
-             variants=("jax_eager", "fd")) -> dict:
+             variants=("jax_eager", "fd"), x_scale="1.0") -> dict:
     from scipy.optimize import least_squares
 
     t = time.perf_counter()
@@ -134,7 +134,9 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
     _, t_rj = _timed(prob.residual_and_jacobian, z0, reps=1)
     out["compile_res_jac_s"] = c_rj - t_rj
     out["res_jac_s"] = t_rj
-    kw = dict(method="trf", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev)
+    kw = dict(method="trf", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev,
+              x_scale=x_scale if x_scale == "jac" else float(x_scale))
+    out["x_scale"] = x_scale
     for label in variants:
         prob.n_fev = prob.n_jev = 0
         cache = {}
@@ -210,6 +212,8 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, default=1e-2, help="simulator step [s]")
     ap.add_argument("--tol", type=float, default=1e-6, help="least_squares ftol=xtol=gtol")
     ap.add_argument("--max-nfev", type=int, default=30)
+    ap.add_argument("--x-scale", default="1.0",
+                    help="least_squares x_scale for both fits: 'jac' (default) or a number")
     ap.add_argument("--variants", default="jax_eager,fd",
                     help="comma list of jax, jax_eager, fd")
     a = ap.parse_args(argv)
@@ -221,7 +225,7 @@ def main(argv=None):
            "jax": jax.__version__, "blas_threads": 1, "cases": []}
     for p in a.p:
         res["cases"].append(run_case(p, duration, a.dt, a.tol, a.max_nfev,
-                                     a.variants.split(",")))
+                                     a.variants.split(","), a.x_scale))
         if a.json:
             with open(a.json, "w") as fh:
                 json.dump(res, fh, indent=1)
