@@ -31,6 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
 from . import bit as bitlaw
 from .friction import contact_friction, smooth_relu
@@ -122,13 +123,7 @@ class Model(eqx.Module):
     # -- geometry -------------------------------------------------------------------------
     def tangent(self, md):
         """Unit tangent at measured depth(s) ``md`` by linear interpolation of the table."""
-        x = (md - self.geo_md0) / self.geo_step
-        g = self.geo_tangent.shape[0]
-        k = jnp.clip(jnp.floor(jax.lax.stop_gradient(x)), 0, g - 2).astype(jnp.int32)
-        f = jnp.clip(x - k, 0.0, 1.0)[..., None]
-        t0 = self.geo_tangent[k]
-        t = t0 + f * (self.geo_tangent[k + 1] - t0)
-        return t * jax.lax.rsqrt(jnp.sum(t * t, axis=-1, keepdims=True))
+        return _table_tangent(self.geo_tangent, self.geo_md0, self.geo_step, md)
 
     def element_md(self, block, u):
         """Centre MD of each element [m] given block travel and relative displacement."""
@@ -216,12 +211,83 @@ def node_from_springs(tension, torque):
     return -tension + below_t, torque - below_q
 
 
+def mean_tension(tension_el, wob_el):
+    """Mean axial force of each element: its top spring and the one below (−WOB at the bit)."""
+    below = jnp.concatenate([tension_el[1:], -jnp.reshape(wob_el, (1,))])
+    return 0.5 * (tension_el + below)
+
+
 def normal_force(model: Model, geo: Geometry, tension_el, wob_el):
     """Soft-string contact force per element [N] from elastic spring tensions (N,)."""
-    below = jnp.concatenate([tension_el[1:], -jnp.reshape(wob_el, (1,))])
-    tbar = 0.5 * (tension_el + below)
+    tbar = mean_tension(tension_el, wob_el)
     f = tbar[:, None] * geo.dtangent + model.weight[:, None] * geo.glat
     return jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
+
+
+def normal_force_at(model: Model, block, u, tension_el, wob_el):
+    """:func:`normal_force` with the geometry at the elements' current depth (block travel,
+    displacements u), with a derivative that is cheap to push many tangents through.
+
+    F_n,i = |T̄_i Δt_i(md_i) + w_i g_⊥,i(md_i)| depends on element i's own depth, mean tension
+    and weight only, so its tangent is a F_n' = a T̄' + b w' + c md' with a, b, c per element,
+    formed once in the forward pass; a forward-mode Jacobian then costs a few products per
+    tangent instead of the 3-vector algebra of the contact geometry."""
+    md = model.element_md(block, u)
+    tbar = mean_tension(tension_el, wob_el)
+    return _normal_force_core(model.geo_tangent, model.geo_md0, model.geo_step,
+                              0.5 * model.length, model.weight, md, tbar)
+
+
+def _table_tangent(table, md0, step, md):
+    x = (md - md0) / step
+    g = table.shape[0]
+    k = jnp.clip(jnp.floor(jax.lax.stop_gradient(x)), 0, g - 2).astype(jnp.int32)
+    f = jnp.clip(x - k, 0.0, 1.0)[..., None]
+    t0 = table[k]
+    t = t0 + f * (table[k + 1] - t0)
+    return t * jax.lax.rsqrt(jnp.sum(t * t, axis=-1, keepdims=True))
+
+
+def _contact_vectors(table, md0, step, half, md):
+    """(Δt = t_bottom − t_top, g_⊥ = ĝ − (ĝ·t) t at the centre) per element, (N, 3) each."""
+    t_top, t_bot, t_mid = _table_tangent(table, md0, step, jnp.stack([md - half, md + half, md]))
+    return t_bot - t_top, jnp.array([0.0, 0.0, 1.0]) - t_mid[:, 2:3] * t_mid
+
+
+def _normal_force_plain(table, md0, step, half, weight, md, tbar):
+    d, g = _contact_vectors(table, md0, step, half, md)
+    f = tbar[:, None] * d + weight[:, None] * g
+    return jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
+
+
+@jax.custom_jvp
+def _normal_force_core(table, md0, step, half, weight, md, tbar):
+    return _normal_force_plain(table, md0, step, half, weight, md, tbar)
+
+
+def _normal_force_core_jvp(primals, tangents):
+    table, md0, step, half, weight, md, tbar = primals
+    if not all(isinstance(t, SymbolicZero) for t in tangents[:4]):  # the geometry itself varies
+        filled = tuple(jnp.zeros_like(p) if isinstance(t, SymbolicZero) else t
+                       for p, t in zip(primals, tangents))
+        return jax.jvp(_normal_force_plain, primals, filled)
+    d_weight, d_md, d_tbar = tangents[4:]
+    (d, g), (dd, dg) = jax.jvp(lambda m: _contact_vectors(table, md0, step, half, m), (md,),
+                               (jnp.ones_like(md),))  # element i's vectors depend on md_i only
+    f = tbar[:, None] * d + weight[:, None] * g
+    fn = jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
+    out = jnp.zeros_like(fn)
+    if not isinstance(d_tbar, SymbolicZero):
+        out = out + jnp.sum(f * d, axis=-1) / fn * d_tbar
+    if not isinstance(d_weight, SymbolicZero):
+        out = out + jnp.sum(f * g, axis=-1) / fn * d_weight
+    if not isinstance(d_md, SymbolicZero):
+        df = tbar[:, None] * dd + weight[:, None] * dg
+        out = out + jnp.sum(f * df, axis=-1) / fn * d_md
+    return fn, out
+
+
+_normal_force_core.defjvp(_normal_force_core_jvp, symbolic_zeros=True)
 
 
 def contact_forces(model: Model, geo: Geometry, fn, v, w):

@@ -36,6 +36,14 @@ holds at any step size); it only advances forwards (no cutting off bottom).
 Error control: fixed steps (chosen by the convergence study in ``experiments/``); after the
 last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
 ``RESULTS.nonlinear_max_steps_reached`` (the solve fails with that reason, never silently).
+
+Derivatives. Newton iterates on constants; one more update x₁ = x* − A⁻¹ R(x*) is taken with
+everything differentiable and A held constant, so its tangent is the implicit-function one,
+ẋ₁ = −A⁻¹ Ṙ. The linear solve has its own JVP (:func:`block_tridiagonal_solve`): the tangent
+right-hand sides reuse the block factors, in a sweep that is unrolled for short strings. A
+forward-mode Jacobian (``jax.jacfwd`` with ``diffrax.ForwardMode``, as the calibration uses)
+pushes all its tangents through that one update per step; at N = 20 on a CPU, 20 tangents cost
+about half a residual run (experiments/benchmarks/calibration.py).
 """
 
 from __future__ import annotations
@@ -58,7 +66,7 @@ from .model import (
     geometry,
     motor_state,
     node_from_springs,
-    normal_force,
+    normal_force_at,
     spring_damping,
     spring_elastic,
 )
@@ -268,12 +276,14 @@ def _system(model, drive, control, t0, t1, y0):
     x0 = jnp.stack([ys.v, ys.w], axis=-1)
     z0 = jnp.stack([jnp.asarray(e.z0, float) for e in extras]) if n_ext else jnp.zeros(0)
     u_p, phi_p = mid(x0)
-    geo = geometry(model, bm, u_p)
+    # friction coefficients by depth (a step at the shoe: no depth derivative); the normal
+    # force and gravity carry the depth derivative themselves (cheap tangents)
+    geo = geometry(model, bm, jax.lax.stop_gradient(u_p))
     t_el_p, _ = spring_elastic(model, u_p, phi_p)
     xb_p = model.bit_depth(bm, u_p)
     _, _, d_p, k_wob_p = bit_forces(model, ys.s, xb_p, ys.v[-1], ys.w[-1])
-    fn = normal_force(model, geo, t_el_p, k_wob_p * d_p)
-    gravity = model.weight * geo.cos_inc
+    fn = normal_force_at(model, bm, u_p, t_el_p, k_wob_p * d_p)
+    gravity = model.weight * model.tangent(model.element_md(bm, u_p))[:, 2]
 
     def bit_of(mdl, s, u_end, v_end, vb, wb):  # bit reaction, through the midpoint bit depth
         ub = u_end + 0.25 * h * (v_end + vb) - 0.5 * db

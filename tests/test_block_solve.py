@@ -1,6 +1,7 @@
 """The block-tridiagonal solver of the implicit step against a dense solve (numpy), values and
 derivatives (its custom JVP reuses the factors; short strings take an unrolled tangent sweep)."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -73,3 +74,54 @@ def test_forward_and_reverse_derivatives_match_the_dense_solve(n):
     jac = jax.jacfwd(ours, argnums=3)(diag, lower, upper, rhs)
     jac_ref = jax.jacfwd(dense, argnums=3)(diag, lower, upper, rhs)
     np.testing.assert_allclose(jac, jac_ref, rtol=1e-9, atol=1e-11)
+
+
+def test_normal_force_derivative_matches_the_plain_formula():
+    """The normal force with its hand-formed tangent (jaxdrill.model.normal_force_at) equals
+    normal_force(geometry(...)) in value and in derivative, in the depth, the tensions, the WOB
+    and the pipe weight, and in the geometry table (the fallback path)."""
+    from jaxdrill.examples import hebron_like
+    from jaxdrill.model import geometry, normal_force, normal_force_at
+
+    model = hebron_like(element_length=130.0)
+    rng = np.random.default_rng(5)
+    n = model.n
+    u = jnp.asarray(rng.normal(scale=2.0, size=n))
+    ten = jnp.asarray(rng.normal(scale=2e5, size=n))
+    wob = jnp.asarray(4e4)
+    block = jnp.asarray(3.0)
+
+    def ours(u, ten, wob, weight, table):
+        m = eqx.tree_at(lambda mm: (mm.weight, mm.geo_tangent), model, (weight, table))
+        return normal_force_at(m, block, u, ten, wob)
+
+    def plain(u, ten, wob, weight, table):
+        m = eqx.tree_at(lambda mm: (mm.weight, mm.geo_tangent), model, (weight, table))
+        return normal_force(m, geometry(m, block, u), ten, wob)
+
+    args = (u, ten, wob, model.weight, model.geo_tangent)
+    np.testing.assert_allclose(ours(*args), plain(*args), rtol=1e-12)
+    for argnums in [(0, 1, 2, 3), (0, 1, 2, 3, 4)]:
+        dirs = tuple(jnp.asarray(rng.normal(size=np.shape(args[i]))) * (
+            1.0 if i in (0, 4) else 1e4) for i in argnums)
+
+        def restrict(f):
+            return lambda *a: f(*[a[argnums.index(i)] if i in argnums else args[i]
+                                  for i in range(5)])
+
+        _, t_ours = jax.jvp(restrict(ours), tuple(args[i] for i in argnums), dirs)
+        _, t_ref = jax.jvp(restrict(plain), tuple(args[i] for i in argnums), dirs)
+        np.testing.assert_allclose(t_ours, t_ref, rtol=1e-9, atol=1e-6)
+    g = jax.grad(lambda u: jnp.sum(ours(u, *args[1:])))(u)
+    g_ref = jax.grad(lambda u: jnp.sum(plain(u, *args[1:])))(u)
+    np.testing.assert_allclose(g, g_ref, rtol=1e-9, atol=1e-9)
+    # and a central difference in the depth (the geometry really varies with it)
+    md = np.asarray(model.element_md(block, u))
+    i = int(np.argmin(np.abs(md - 800.0)))  # in the build section (kick-off 500 m)
+    assert 600.0 < md[i] < 1000.0
+    e = jnp.zeros(n).at[i].set(1e-3)
+    fd = (ours(u + e, *args[1:]) - ours(u - e, *args[1:])) / 2e-3
+    _, t = jax.jvp(lambda u: ours(u, *args[1:]), (u,), (e / 1e-3,))
+    np.testing.assert_allclose(t, fd, rtol=1e-5, atol=1e-6)
+    # u enters only through the depth here (tensions held): the depth term is really tested
+    assert abs(float(t[i])) > 1e-4 * float(ours(*args)[i])
