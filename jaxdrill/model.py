@@ -156,12 +156,10 @@ class Geometry(NamedTuple):
 
 def geometry(model: Model, block, u) -> Geometry:
     md = model.element_md(block, u)
-    half = 0.5 * model.length
-    t_top, t_bot, t_mid = model.tangent(jnp.stack([md - half, md + half, md]))  # one lookup
-    cos_inc = t_mid[:, 2]
-    glat = jnp.array([0.0, 0.0, 1.0]) - cos_inc[:, None] * t_mid
+    dtangent, glat, cos_inc = _contact_vectors(model.geo_tangent, model.geo_md0, model.geo_step,
+                                               0.5 * model.length, md)
     mu_s, mu_k = model.mu(md)
-    return Geometry(cos_inc, t_bot - t_top, glat, mu_s, mu_k)
+    return Geometry(cos_inc, dtangent, glat, mu_s, mu_k)
 
 
 # -- force pieces -----------------------------------------------------------------------------
@@ -249,13 +247,14 @@ def _table_tangent(table, md0, step, md):
 
 
 def _contact_vectors(table, md0, step, half, md):
-    """(Δt = t_bottom − t_top, g_⊥ = ĝ − (ĝ·t) t at the centre) per element, (N, 3) each."""
+    """(Δt = t_bottom − t_top, g_⊥ = ĝ − (ĝ·t) t at the centre, cos of the inclination) per
+    element ((N, 3), (N, 3), (N,)), from one table lookup."""
     t_top, t_bot, t_mid = _table_tangent(table, md0, step, jnp.stack([md - half, md + half, md]))
-    return t_bot - t_top, jnp.array([0.0, 0.0, 1.0]) - t_mid[:, 2:3] * t_mid
+    return t_bot - t_top, jnp.array([0.0, 0.0, 1.0]) - t_mid[:, 2:3] * t_mid, t_mid[:, 2]
 
 
 def _normal_force_plain(table, md0, step, half, weight, md, tbar):
-    d, g = _contact_vectors(table, md0, step, half, md)
+    d, g, _ = _contact_vectors(table, md0, step, half, md)
     f = tbar[:, None] * d + weight[:, None] * g
     return jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
 
@@ -272,7 +271,7 @@ def _normal_force_core_jvp(primals, tangents):
                        for p, t in zip(primals, tangents))
         return jax.jvp(_normal_force_plain, primals, filled)
     d_weight, d_md, d_tbar = tangents[4:]
-    (d, g), (dd, dg) = jax.jvp(lambda m: _contact_vectors(table, md0, step, half, m), (md,),
+    (d, g), (dd, dg) = jax.jvp(lambda m: _contact_vectors(table, md0, step, half, m)[:2], (md,),
                                (jnp.ones_like(md),))  # element i's vectors depend on md_i only
     f = tbar[:, None] * d + weight[:, None] * g
     fn = jnp.sqrt(jnp.sum(f * f, axis=-1) + 1e-12)
