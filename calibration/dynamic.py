@@ -326,6 +326,7 @@ class Problem:
 
 def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
     sim_names = [c.sim for c in channels]
+    saved = tuple(sorted(set(sim_names)))  # save only what is compared (tangents cost)
     weights = jnp.asarray([math.sqrt(c.weight) for c in channels])
     shifts = [c.shift for c in channels]
     deltas = [c.huber for c in channels]
@@ -336,8 +337,9 @@ def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
         def one(d, ts, b0, h0, w0):
             m = eqx.tree_at(lambda mm: mm.md_top0, model, b0 - model.string_length)
             m, y0 = place_traced(m, h0, w0)
-            res = jd.simulate(m, d, t_end, dt=dt, y0=y0, ts=ts, throw=False, adjoint=adjoint)
-            return ({k: res.channels[k] for k in set(sim_names)},
+            res = jd.simulate(m, d, t_end, dt=dt, y0=y0, ts=ts, throw=False, adjoint=adjoint,
+                              channels=saved)
+            return (res.channels,
                     res.result == diffrax.RESULTS.successful)
 
         return jax.vmap(one)(b.drive, b.ts, b.bit0, b.hole0, b.wob0)

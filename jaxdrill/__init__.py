@@ -1,9 +1,15 @@
 """jaxdrill: differentiable drill-string dynamics in JAX.
 
 The public API is what this file re-exports; the code lives in modules named for the physics.
-float64 is switched on at import: simulation and fitting need it.
+float64 is switched on at import: simulation and fitting need it. On CPU, one XLA setting
+(loops compiled into single calls, :mod:`jaxdrill._xla`) is added to ``XLA_FLAGS`` when JAX has
+not started yet: import jaxdrill before running other JAX code.
 """
 # ruff: noqa: E402
+
+from . import _xla
+
+_xla.configure()
 
 import jax as _jax
 

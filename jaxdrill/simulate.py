@@ -106,7 +106,7 @@ class Result(eqx.Module):
 def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_every=0.1,
              ts=None, y0: State | None = None, hole_depth=None, wob0=0.0, solver=None,
              adjoint=None, throw: bool = True, max_steps: int | None = None,
-             progress: bool = False, control=None) -> Result:
+             progress: bool = False, control=None, channels=None) -> Result:
     """Simulate ``model`` under ``drive`` from t = 0 to ``t1`` [s].
 
     Starts from static equilibrium (:func:`jaxdrill.model.place`) unless ``y0`` is given (then
@@ -121,6 +121,10 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     block velocity) adds a dynamic top drive with a speed controller and/or an autodriller;
     ``drive`` then gives their set-points. ``y0`` may be a string ``State`` or a
     ``jaxdrill.control.ControlledState``. Needs the SemiImplicit solver.
+
+    ``channels`` (names, default all) limits what is saved: less memory for long outputs, and
+    with ``jax.jacfwd`` every saved value carries one tangent per parameter through the solve
+    (a calibration that compares two channels saves only those).
     """
     if not t1 > 0:
         raise ValueError("t1 must be > 0 [s]")
@@ -141,6 +145,8 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         n_out = int(math.floor(t1 / save_every + 1e-9)) + 1
         ts = jnp.linspace(0.0, save_every * (n_out - 1), n_out)
     ts = jnp.asarray(ts, dtype=float)
+    if channels is not None:
+        channels_fn = _select(channels_fn, channels, y0, args)
     solver = SemiImplicit() if solver is None else solver
     if isinstance(solver, SemiImplicit):
         controller = diffrax.ConstantStepSize()
@@ -165,6 +171,23 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     if throw:
         res = _raise_if_failed(res)
     return res
+
+
+def _select(channels_fn, names, y0, args):
+    """``channels_fn`` restricted to ``names`` (an unknown name is an error that lists the
+    available ones)."""
+    names = (names,) if isinstance(names, str) else tuple(names)
+    known = jax.eval_shape(channels_fn, 0.0, y0, args).keys()
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise ValueError(f"simulate: channels {unknown or names!r} unknown or empty; "
+                         f"available: {', '.join(sorted(known))}")
+
+    def fn(t, y, a):
+        out = channels_fn(t, y, a)
+        return {n: out[n] for n in names}
+
+    return fn
 
 
 def _raise_if_failed(res: Result) -> Result:

@@ -193,3 +193,17 @@ def test_failed_solve_says_why_and_throw_false_returns_the_code():
     r = jd.simulate(model, drive, 5.0, y0=y0, solver=starved, throw=False)
     assert not bool(r.ok)
     assert "reduce dt" in r.message
+
+
+def test_channels_selects_what_is_saved_and_names_unknown_ones():
+    model, y0 = place(hebron_like(), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 3.0, si(27, "m_per_h"), si(60, "rpm"),
+                                           ramp=1.0)])
+    full = jd.simulate(model, drive, 3.0, y0=y0, save_every=0.5)
+    some = jd.simulate(model, drive, 3.0, y0=y0, save_every=0.5,
+                       channels=("hookload", "element_tension"))
+    assert set(some.channels) == {"hookload", "element_tension"}
+    for k in some.channels:  # the same numbers as the full output
+        np.testing.assert_array_equal(np.asarray(some.channels[k]), np.asarray(full.channels[k]))
+    with pytest.raises(ValueError, match="hook_load.*available: .*hookload"):
+        jd.simulate(model, drive, 3.0, y0=y0, channels=("hook_load",))
