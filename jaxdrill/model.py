@@ -34,6 +34,7 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from . import bit as bitlaw
+from ._ad import elementwise_jvp
 from .friction import contact_friction, smooth_relu
 from .motor import MotorParams, MotorSpec, motor_speed_at
 from .string import KINDS, DrillString
@@ -291,11 +292,14 @@ _normal_force_core.defjvp(_normal_force_core_jvp, symbolic_zeros=True)
 
 def contact_forces(model: Model, geo: Geometry, fn, v, w):
     """Friction and borehole drag on each element: (axial force [N], torque [N m])."""
-    r = model.contact_radius
-    fa, ft = contact_friction(v, w * r, fn, geo.mu_s, geo.mu_k, model.v_stribeck, model.v_reg)
-    fa = fa - model.c_bh_axial * v
-    torque = (ft - model.c_bh_tangential * w * r) * r
-    return fa, torque
+    return _contact_law(v, w, model.contact_radius, fn, geo.mu_s, geo.mu_k, model.v_stribeck,
+                        model.v_reg, model.c_bh_axial, model.c_bh_tangential)
+
+
+@elementwise_jvp  # per element: many tangents cost a multiply-add each (jaxdrill._ad)
+def _contact_law(v, w, r, fn, mu_s, mu_k, v_cs, v_reg, c_axial, c_tangential):
+    fa, ft = contact_friction(v, w * r, fn, mu_s, mu_k, v_cs, v_reg)
+    return fa - c_axial * v, (ft - c_tangential * w * r) * r
 
 
 def surface_ahead(model: Model, s):

@@ -1,0 +1,71 @@
+"""jaxdrill._ad.elementwise_jvp (the contact law's JVP from per-element partials) against JAX's
+own derivatives of the same function, and the contact forces against central differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxdrill._ad import elementwise_jvp
+from jaxdrill.examples import hebron_like
+from jaxdrill.model import contact_forces, geometry, place
+
+
+def law(v, w, fn, mu, eps):
+    speed = jnp.sqrt(v * v + w * w + eps * eps)
+    s = mu * (1.0 + jnp.exp(-speed)) * fn / speed
+    return -s * v, -s * w + jnp.tanh(v) * eps
+
+
+fast = elementwise_jvp(law)
+rng = np.random.default_rng(3)
+ARGS = (jnp.asarray(rng.normal(size=7)), jnp.asarray(rng.normal(size=7)),
+        jnp.asarray(rng.uniform(1e3, 5e3, 7)), jnp.asarray(rng.uniform(0.1, 0.4, 7)),
+        jnp.asarray(0.05))  # the last one a broadcast scalar
+
+
+def _flat(f):
+    return lambda *a: jnp.concatenate(f(*a))
+
+
+@pytest.mark.parametrize("argnums", [(0,), (2, 3), (0, 1, 2, 3, 4), (4,)])
+def test_jacfwd_jacrev_and_values_match_plain_autodiff(argnums):
+    for a, b in zip(fast(*ARGS), law(*ARGS)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for mode in (jax.jacfwd, jax.jacrev):
+        got = mode(_flat(fast), argnums=argnums)(*ARGS)
+        want = mode(_flat(law), argnums=argnums)(*ARGS)
+        for g, w_ in zip(got, want):
+            np.testing.assert_allclose(np.asarray(g), np.asarray(w_), rtol=1e-12, atol=1e-12)
+
+
+def test_second_derivative_and_vmap():
+    def loss(f):
+        return lambda x: jnp.sum(f(x, *ARGS[1:])[0] ** 2)
+
+    np.testing.assert_allclose(np.asarray(jax.hessian(loss(fast))(ARGS[0])),
+                               np.asarray(jax.hessian(loss(law))(ARGS[0])), rtol=1e-10)
+    batch = jnp.stack([ARGS[0], 2 * ARGS[0]])
+    got = jax.vmap(jax.grad(loss(fast)))(batch)
+    want = jax.vmap(jax.grad(loss(law)))(batch)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-10,
+                               atol=1e-12 * float(jnp.max(jnp.abs(want))))
+
+
+def test_contact_forces_derivative_matches_central_difference():
+    model, y0 = place(hebron_like(), hole_depth=2600.0)
+    geo = geometry(model, 0.0, y0.u)
+    fn = jnp.linspace(2e3, 8e3, model.n)
+    v = jnp.linspace(-0.05, 0.05, model.n)
+    w = jnp.linspace(0.5, 3.0, model.n)
+
+    def f(s):  # along a direction in (fn, v, w, mu_k)
+        g = geo._replace(mu_k=geo.mu_k * (1 + 0.1 * s))
+        return jnp.concatenate(contact_forces(model, g, fn * (1 + 0.2 * s), v + 0.01 * s,
+                                              w * (1 - 0.1 * s)))
+
+    h = 1e-5
+    fd = (f(h) - f(-h)) / (2 * h)
+    ad = jax.jvp(f, (0.0,), (1.0,))[1]
+    np.testing.assert_allclose(np.asarray(ad), np.asarray(fd), rtol=1e-6,
+                               atol=1e-6 * float(jnp.max(jnp.abs(fd))))
