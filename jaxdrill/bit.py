@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -137,5 +138,17 @@ class Formation:
 
 
 def interp_profile(md, knots_md, knots_val):
-    """Piecewise-linear profile lookup, held constant beyond the ends (JAX)."""
-    return jnp.interp(md, knots_md, knots_val)
+    """Piecewise-linear profile lookup, held constant beyond the ends: ``jnp.interp`` up to
+    rounding (at a repeated last knot, x equal to it gives the value before the step).
+
+    The segment index does not depend on the inputs' tangents, so a derivative is a weighted
+    pair of knot values: with many tangents (``jax.jacfwd`` of a fit to k_WOB) this measured
+    about 3 µs per implicit step cheaper than ``jnp.interp``'s derivative (20 tangents, 20
+    elements; experiments/calibration/RESULTS.md). (Two calls for two profiles on the same
+    knots measured faster than one call sharing the index.)"""
+    n = knots_md.shape[0]
+    sg = jax.lax.stop_gradient
+    i = jnp.clip(jnp.searchsorted(sg(knots_md), sg(md), side="right"), 1, n - 1)
+    x0, x1 = knots_md[i - 1], knots_md[i]
+    lam = jnp.clip((md - x0) / jnp.maximum(x1 - x0, 1e-300), 0.0, 1.0)
+    return knots_val[i - 1] + lam * (knots_val[i] - knots_val[i - 1])

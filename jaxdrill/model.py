@@ -143,8 +143,8 @@ class Model(eqx.Module):
 
     def rock(self, hole_depth):
         """(k_WOB, k_TQ) at the hole depth."""
-        return (jnp.interp(hole_depth, self.formation_md, self.k_wob),
-                jnp.interp(hole_depth, self.formation_md, self.k_tq))
+        return (bitlaw.interp_profile(hole_depth, self.formation_md, self.k_wob),
+                bitlaw.interp_profile(hole_depth, self.formation_md, self.k_tq))
 
 
 class Geometry(NamedTuple):

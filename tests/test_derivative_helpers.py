@@ -1,5 +1,6 @@
-"""jaxdrill._ad.elementwise_jvp (the contact law's JVP from per-element partials) against JAX's
-own derivatives of the same function, and the contact forces against central differences."""
+"""Helpers that make tangents cheap, against plain JAX on the same formulas: elementwise_jvp
+(the contact law's JVP from per-element partials; the contact forces also against central
+differences) and interp_profile (the rock-property lookup) against jnp.interp."""
 
 import jax
 import jax.numpy as jnp
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxdrill._ad import elementwise_jvp
+from jaxdrill.bit import interp_profile
 from jaxdrill.examples import hebron_like
 from jaxdrill.model import contact_forces, geometry, place
 
@@ -69,3 +71,23 @@ def test_contact_forces_derivative_matches_central_difference():
     ad = jax.jvp(f, (0.0,), (1.0,))[1]
     np.testing.assert_allclose(np.asarray(ad), np.asarray(fd), rtol=1e-6,
                                atol=1e-6 * float(jnp.max(jnp.abs(fd))))
+
+
+@pytest.mark.parametrize("knots", [[0.0, 1000.0, 1500.0, 2600.0], [0.0, 1000.0, 1000.0, 2600.0],
+                                   [500.0, 2000.0]])
+def test_interp_profile_matches_jnp_interp_in_value_and_derivative(knots):
+    xp = jnp.asarray(knots)
+    fp = jnp.asarray(np.linspace(2.0, 5.0, len(knots)) ** 2)
+    gp = jnp.asarray(np.linspace(7.0, 1.0, len(knots)))
+    x = jnp.asarray(np.r_[np.linspace(-200.0, 3000.0, 41), knots])  # outside, inside, at knots
+    for v in (fp, gp):  # rounding apart
+        np.testing.assert_allclose(np.asarray(interp_profile(x, xp, v)),
+                                   np.asarray(jnp.interp(x, xp, v)), rtol=1e-14)
+    off = x[~np.isin(np.asarray(x), knots)]  # derivatives away from the kinks
+    for arg in (0, 2):
+        got = jax.jacfwd(interp_profile, argnums=arg)(off, xp, fp)
+        want = jax.jacfwd(jnp.interp, argnums=arg)(off, xp, fp)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-12, atol=1e-15)
+    g = jax.grad(lambda f: jnp.sum(interp_profile(off, xp, f) ** 2))(fp)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(
+        jax.grad(lambda f: jnp.sum(jnp.interp(off, xp, f) ** 2))(fp)), rtol=1e-12)
