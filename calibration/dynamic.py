@@ -46,7 +46,7 @@ import numpy as np
 import jaxdrill as jd
 from calibration.channels import ChannelError, Log
 from calibration.losses import ChannelSpec, clean_mask, huber_residual, robust_scale, shifted
-from calibration.params import ConfigError, ParamSet
+from calibration.params import OUTPUT_OFFSETS, ConfigError, ParamSet
 from calibration.uncertainty import gauss_newton_covariance
 from jaxdrill.drive import Schedule
 
@@ -344,27 +344,75 @@ def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
 
         return jax.vmap(one)(b.drive, b.ts, b.bit0, b.hole0, b.wob0)
 
-    def residual(z, model, b: Batch, adjoint):
-        ch, ok = simulate_nat(pset.to_natural(z), model, b, adjoint)
+    # parameters that only offset an output channel (block weight: hookload) enter after the
+    # simulation, so a forward-mode Jacobian pushes no tangent for them through it
+    offsets = [(i, OUTPUT_OFFSETS[nm]) for i, nm in enumerate(pset.names) if nm in OUTPUT_OFFSETS]
+    out_idx = [i for i, _ in offsets]
+    sim_idx = [i for i in range(pset.p) if i not in out_idx]
+    sg = jax.lax.stop_gradient
+
+    def channels(z, model, b: Batch, adjoint):
+        x = pset.to_natural(z)
+        if out_idx:
+            x = x.at[jnp.asarray(out_idx)].set(sg(x[jnp.asarray(out_idx)]))
+        return simulate_nat(x, model, b, adjoint)
+
+    def tail(ch, ok, z, b: Batch):
+        """Residual vector from the simulated channels (and the output offsets' tangents)."""
+        if offsets:
+            x = pset.to_natural(z)
+            ch = dict(ch)
+            for i, name in offsets:
+                if name in ch:  # value unchanged (the simulation has it), derivative added
+                    ch[name] = ch[name] + (x[i] - sg(x[i]))
         sims = jnp.stack([jax.vmap(shifted)(b.ts, ch[nm], jnp.full(b.ts.shape[0], s))
                           for nm, s in zip(sim_names, shifts)], axis=1)  # (W, C, n)
         r = (sims - b.meas) / b.scale[:, :, None] * weights[None, :, None]
         r = jnp.where(b.mask > 0, r, 0.0)
         r = jnp.where(ok[:, None, None], r, jnp.nan)  # a failed solve is never a quiet zero
         r = jnp.stack([huber_residual(r[:, i], d) for i, d in enumerate(deltas)], axis=1)
-        return r.reshape(-1), (ch, ok)
+        return r.reshape(-1)
+
+    def residual(z, model, b: Batch, adjoint):
+        ch, ok = channels(z, model, b, adjoint)
+        return tail(ch, ok, z, b), (ch, ok)
 
     fwd = diffrax.ForwardMode()
     rev = diffrax.RecursiveCheckpointAdjoint()
+
+    def res_jac(z, model, b: Batch):
+        """(Jacobian, residual): one forward-mode pass through the simulation for the
+        parameters it reads, the chain rule through the (cheap) residual tail for them, and
+        the output offsets' columns from the tail alone."""
+        z = jnp.asarray(z, float)
+        if not out_idx:
+            return jax.jacfwd(lambda zz: (lambda r: (r, r))(residual(zz, model, b, fwd)[0]),
+                              has_aux=True)(z)
+        si, oi = jnp.asarray(sim_idx, int), jnp.asarray(out_idx, int)
+        if sim_idx:
+            def ch_of(zs):
+                c = channels(z.at[si].set(zs), model, b, fwd)
+                return c[0], c
+
+            jch, (ch, ok) = jax.jacfwd(ch_of, has_aux=True)(z[si])
+        else:
+            ch, ok = channels(z, model, b, fwd)
+        r = tail(ch, ok, z, b)
+        jac = jnp.zeros((r.shape[0], pset.p))
+        if sim_idx:
+            j_sim = jax.vmap(lambda t: jax.jvp(lambda c: tail(c, ok, z, b), (ch,), (t,))[1],
+                             in_axes=-1, out_axes=-1)(jch)
+            jac = jac.at[:, si].set(j_sim)
+        j_out = jax.jacfwd(lambda zo: tail(ch, ok, z.at[oi].set(zo), b))(z[oi])
+        return jac.at[:, oi].set(j_out), r
 
     def loss(z, model, b, n_used):
         r, _ = residual(z, model, b, rev)
         return 0.5 * jnp.sum(r**2) / n_used
 
     return {"res": jax.jit(lambda z, m, b: residual(z, m, b, fwd)),
-            "jac": jax.jit(jax.jacfwd(lambda z, m, b: residual(z, m, b, fwd)[0])),
-            "res_jac": jax.jit(jax.jacfwd(lambda z, m, b: (lambda r: (r, r))(
-                residual(z, m, b, fwd)[0]), has_aux=True)),
+            "jac": jax.jit(lambda z, m, b: res_jac(z, m, b)[0]),
+            "res_jac": jax.jit(res_jac),
             "vg": jax.jit(jax.value_and_grad(loss))}
 
 

@@ -74,6 +74,10 @@ PARAMETERS: dict[str, ParamSpec] = {
     "block_weight": ParamSpec("leaf", ("block_weight",), "logit", (0.0, 3e6), "N"),
     "v_stribeck": ParamSpec("leaf", ("v_stribeck",), "log", (1e-4, 10.0), "m/s"),
 }
+# parameters that only add to an output channel (the simulated motion does not depend on them
+# without surface control, which calibration does not use): name -> channel. The dynamic fit's
+# Jacobian takes their columns without a tangent through the simulation.
+OUTPUT_OFFSETS = {"block_weight": "hookload"}
 _ELEMENTS = re.compile(r"^mu\.elements\[(\d+)(?::(\d+))?\]$")
 
 

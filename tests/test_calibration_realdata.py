@@ -39,6 +39,23 @@ def test_gradient_matches_finite_differences(problem):
     np.testing.assert_allclose(J.T @ r / problem.n_used, g, rtol=1e-6, atol=1e-9)
 
 
+def test_jacobian_columns_match_central_differences(problem):
+    """Block weight (an output offset: its column skips the simulation), friction and damping
+    columns, each against a central difference of the residual."""
+    ps = problem.pset
+    assert "block_weight" in ps.names
+    z = ps.to_free(np.array([1.5e5, 0.2, 0.5]))
+    r, J = problem.residual_and_jacobian(z)
+    np.testing.assert_allclose(r, problem.residual(z), rtol=1e-12, atol=1e-12)
+    for i in range(ps.p):
+        e = np.zeros(ps.p)
+        e[i] = 1e-5
+        fd = (problem.residual(z + e) - problem.residual(z - e)) / 2e-5
+        scale = np.linalg.norm(fd)
+        assert scale > 0
+        assert np.linalg.norm(J[:, i] - fd) <= 1e-4 * scale, ps.names[i]
+
+
 def _cfg(tmp_path, text):
     p = tmp_path / "c.toml"
     p.write_text(text.replace("DATA", os.path.abspath(os.path.join(HERE, "..", "datasets"))))
