@@ -19,7 +19,10 @@ tolerances, fed (a) the JAX Jacobian (``jax.jacfwd`` through ``ForwardMode``; fo
 reverse-mode alternative, one ``jax.vjp`` per residual row, is far more expensive for a
 least-squares Jacobian of n >> p rows and is timed per gradient only) or (b) ``jac="2-point"``
 finite differences on the same jitted residual. Compilation is done (and timed) before the
-fits. BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
+fits. Besides each fit's wall time, every residual evaluation's loss is recorded with its time,
+giving the time each fit first came within 1e-3 / 1e-4 / 1e-5 (relative) of the better final
+loss: where the per-element friction is not resolvable (p = 20) the two stop at different
+points of a flat valley, and the wall-time ratio then mostly compares stopping rules. BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
 threading.
 """
 
@@ -137,23 +140,34 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
     kw = dict(method="trf", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev,
               x_scale=x_scale if x_scale == "jac" else float(x_scale))
     out["x_scale"] = x_scale
+    traces = {}
     for label in variants:
         prob.n_fev = prob.n_jev = 0
         cache = {}
+        trace = traces[label] = []  # (seconds since the fit started, loss) of every evaluation
+        t_start = [0.0]
+
+        def record(r):
+            trace.append((time.perf_counter() - t_start[0],
+                          float(0.5 * np.sum(np.asarray(r) ** 2) / prob.n_used)))
+            return r
 
         def fun_eager(z):
             r, J = prob.residual_and_jacobian(z)
             cache["z"], cache["J"] = np.array(z), J
-            return r
+            return record(r)
+
+        def fun_plain(z):
+            return record(prob.residual(z))
 
         def jac_eager(z):
             if "z" in cache and np.array_equal(cache["z"], z):
                 return cache["J"]
             return prob.jacobian(z)
 
-        fun, jac = {"jax": (prob.residual, prob.jacobian), "jax_eager": (fun_eager, jac_eager),
-                    "fd": (prob.residual, "2-point")}[label]
-        t = time.perf_counter()
+        fun, jac = {"jax": (fun_plain, prob.jacobian), "jax_eager": (fun_eager, jac_eager),
+                    "fd": (fun_plain, "2-point")}[label]
+        t = t_start[0] = time.perf_counter()
         sol = least_squares(fun, z0, jac=jac, **kw)
         wall = time.perf_counter() - t
         x = np.asarray(ps.to_natural(sol.x))
@@ -167,11 +181,23 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
                       "rel_err_block_weight": float(x[-1] / truth[-1] - 1)}
         print(f"  {label}: {wall:.1f} s, loss {loss:.6g}, {sol.njev} jac, "
               f"{prob.n_fev - 1} residual calls, {sol.message}", flush=True)
+    # time to reach the better of the final losses within a tolerance: stopping rules differ
+    # between the two (in a flat valley one may take many tiny steps after the other stopped)
+    best = min(out[lab]["loss"] for lab in variants)
+    for lab in variants:
+        for tol_rel in (1e-3, 1e-4, 1e-5):
+            hit = [t for t, v in traces[lab] if v <= best * (1 + tol_rel)]
+            out[lab][f"time_to_loss_within_{tol_rel:g}_s"] = hit[0] if hit else None
     for lab in variants:
         if lab != "fd" and "fd" in out:
             out[f"ratio_fd_over_{lab}"] = out["fd"]["wall_s"] / out[lab]["wall_s"]
             out[f"loss_rel_diff_{lab}"] = abs(out["fd"]["loss"] - out[lab]["loss"]) / out[lab][
                 "loss"]
+            for tol_rel in (1e-3, 1e-4, 1e-5):
+                k = f"time_to_loss_within_{tol_rel:g}_s"
+                a_, b_ = out["fd"][k], out[lab][k]
+                out[f"ratio_fd_over_{lab}_to_loss_within_{tol_rel:g}"] = (
+                    a_ / b_ if a_ is not None and b_ is not None else None)
     return out
 
 
@@ -180,16 +206,21 @@ def table(res: dict) -> str:
              "jax_eager": "jax.jacfwd (ForwardMode), residual + Jacobian in one pass",
              "fd": "2-point finite differences"}
     rows = ["| p | Jacobian | wall [s] | Jacobians | residual calls | final loss | "
-            "FD / this |", "|---|---|---|---|---|---|---|"]
+            "FD / this | to within 1e-4 of the best loss [s] | FD / this there |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for c in res["cases"]:
         for lab in names:
             if lab not in c:
                 continue
             r = c[lab]
             ratio = c.get(f"ratio_fd_over_{lab}")
+            tt = r.get("time_to_loss_within_0.0001_s")
+            rt = c.get(f"ratio_fd_over_{lab}_to_loss_within_0.0001")
             rows.append(f"| {c['p']} | {names[lab]} | {r['wall_s']:.1f} | {r['jacobian_calls']} "
                         f"| {r['residual_calls']} | {r['loss']:.6f} | "
-                        f"{'' if ratio is None else f'{ratio:.2f}x'} |")
+                        f"{'' if ratio is None else f'{ratio:.2f}x'} | "
+                        f"{'-' if tt is None else f'{tt:.1f}'} | "
+                        f"{'' if rt is None else f'{rt:.2f}x'} |")
     rows.append("")
     rows.append("| p | residual [s] | jacfwd [s] (x residual) | residual+jacfwd [s] | reverse "
                 "grad [s] (x residual) | compile res / jacfwd / grad [s] |")
@@ -213,7 +244,7 @@ def main(argv=None):
     ap.add_argument("--tol", type=float, default=1e-6, help="least_squares ftol=xtol=gtol")
     ap.add_argument("--max-nfev", type=int, default=30)
     ap.add_argument("--x-scale", default="1.0",
-                    help="least_squares x_scale for both fits: 'jac' (default) or a number")
+                    help="least_squares x_scale for both fits: a number (default 1) or 'jac'")
     ap.add_argument("--variants", default="jax_eager,fd",
                     help="comma list of jax, jax_eager, fd")
     a = ap.parse_args(argv)
