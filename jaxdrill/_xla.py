@@ -7,7 +7,8 @@ than ``xla_cpu_small_while_loop_byte_threshold`` bytes (1 KiB by default); other
 operation of each iteration is dispatched separately. One implicit step of a 20-element string is
 a few hundred small operations, so the time-stepping loop was dominated by dispatch: measured on
 the 2-core development machine (``experiments/benchmarks/xla_threshold.py``), the raised limit
-makes a 20-element simulation about 7x faster and its reverse-mode gradient about 10x faster.
+makes a 20-element simulation about 7x faster and its reverse-mode gradient about 10x faster;
+large vmapped batches gain less (1.2-1.6x at 64-512 scenarios), none measured slower.
 
 The limit is raised for this process unless the user has chosen it (``XLA_FLAGS`` already names
 ``xla_backend_extra_options``) or set ``JAXDRILL_KEEP_XLA_FLAGS=1``. It only takes effect if
