@@ -22,8 +22,9 @@ finite differences on the same jitted residual. Compilation is done (and timed) 
 fits. Besides each fit's wall time, every residual evaluation's loss is recorded with its time,
 giving the time each fit first came within 1e-3 / 1e-4 / 1e-5 (relative) of the better final
 loss: where the per-element friction is not resolvable (p = 20) the two stop at different
-points of a flat valley, and the wall-time ratio then mostly compares stopping rules. BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
-threading.
+points of a flat valley, and the wall-time ratio then mostly compares stopping rules.
+BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
+threading, with jaxdrill's loop-hoisting setting (jaxdrill/_xla.py) applied at import.
 """
 
 from __future__ import annotations
