@@ -5,8 +5,9 @@ scalars broadcast) a JVP formed from its per-element partial derivatives: the pa
 computed once from the primal values, and each tangent then costs one multiply-add per input.
 JAX's own JVP of such a law is correct, but with many tangents at once (``jax.jacfwd`` of a
 calibration residual) XLA on CPU was measured to spend about twice the rest of the tangent work
-on it (the friction law of a 20-element string, 20 tangents per step: 15.9 µs per step with
-JAX's JVP, 7.3 µs with this rule; ``experiments/benchmarks/calibration.py``).
+on it (a 20-element string, 20 tangents per step: 16.0 µs of tangent work per step with JAX's
+JVP of the contact law, 7.3 µs with this rule; ``experiments/benchmarks/step_tangents.py``,
+experiments/calibration/RESULTS.md).
 """
 
 from __future__ import annotations

@@ -198,8 +198,8 @@ def _block_tridiagonal_solve_jvp(primals, tangents):
     d_diag, d_lower, d_upper, d_rhs = tangents
     lower = lower.at[0].set(0.0)
     upper = upper.at[-1].set(0.0)
-    x = _thomas(diag, lower, upper, rhs)
-    sinv, cs = _factor(diag, lower, upper)  # again, for the tangents
+    sinv, cs = _factor(diag, lower, upper)  # stored factors, shared by the tangents
+    x = _substitute(sinv, cs, lower, rhs)
     b = _instantiate(d_rhs, rhs)
     if not all(isinstance(t, SymbolicZero) for t in (d_diag, d_lower, d_upper)):
         d_diag, d_lower, d_upper = (_instantiate(t, p) for t, p in zip(
