@@ -43,7 +43,8 @@ everything differentiable and A held constant, so its tangent is the implicit-fu
 right-hand sides reuse the block factors, in a sweep that is unrolled for short strings. A
 forward-mode Jacobian (``jax.jacfwd`` with ``diffrax.ForwardMode``, as the calibration uses)
 pushes all its tangents through that one update per step; at N = 20 on a CPU, 20 tangents cost
-about half a residual run (experiments/benchmarks/calibration.py).
+about 0.9 of a residual run (experiments/benchmarks/calibration.py; the step alone:
+experiments/benchmarks/step_tangents.py).
 """
 
 from __future__ import annotations
