@@ -16,8 +16,10 @@ The TOML file (paths relative to it; SI values unless a key says otherwise):
 - ``[[channel]]``: ``name`` (hookload, torque, bit_rpm), ``scale`` [SI] (default: estimated),
   ``huber`` (δ in scaled units, default 3), ``shift_s``, ``weight``.
 - ``[fit]``: ``parameters`` (names of :mod:`calibration.params`), ``bounds`` (table name ->
-  [low, high]), ``optimiser`` (lm, adam, lbfgs), ``max_iter``, ``n_starts``, ``seed``,
-  ``dt_s`` (simulator step, default 0.01), ``spinup_s`` (default 20).
+  [low, high]), ``prior`` (table name -> [mean, sd], natural units: a Gaussian prior, for
+  parameters the data resolve only in combination), ``optimiser`` (lm, adam, lbfgs),
+  ``max_iter``, ``n_starts``, ``seed``, ``dt_s`` (simulator step, default 0.01), ``spinup_s``
+  (default 20).
 - ``[report]``: ``out`` folder, ``title``.
 """
 
@@ -154,7 +156,12 @@ def build_problem(cfg: dict):
     prepared = dyn.prepare(log, wins, chans, spinup=float(fc.get("spinup_s", 20.0)),
                            block_up=bool(lc.get("block_up", True)),
                            block_smooth=int(lc.get("block_smooth", 1)))
-    prob = dyn.Problem(sc.model, pset, prepared, chans, dt=float(fc.get("dt_s", 1e-2)))
+    unknown = set(fc) - {"parameters", "bounds", "prior", "optimiser", "max_iter", "n_starts",
+                         "seed", "dt_s", "spinup_s"}
+    if unknown:
+        raise ConfigError(f"[fit] unknown key(s) {sorted(unknown)}")
+    prob = dyn.Problem(sc.model, pset, prepared, chans, dt=float(fc.get("dt_s", 1e-2)),
+                       prior=fc.get("prior"))
     opts = {"optimiser": fc.get("optimiser", "lm"), "n_starts": int(fc.get("n_starts", 1)),
             "seed": int(fc.get("seed", 0)), "max_iter": int(fc.get("max_iter", 20))}
     return prob, opts, log

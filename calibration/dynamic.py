@@ -22,9 +22,16 @@ early stopping; reverse-mode gradient), ``lbfgs`` (``scipy.optimize.minimize`` L
 reverse-mode gradient: the choice for many parameters). Several starts (``n_starts``) are run and
 the lowest loss kept.
 
+Priors. ``Problem(..., prior={name: (mean, sd)})`` adds a Gaussian prior on a parameter in
+natural units: one residual row (x − mean)/sd per such parameter, after the data rows. The fit is
+then the maximum a posteriori estimate. This is how to fit what surface channels cannot resolve
+alone (friction per string section, or μ and borehole damping at one rpm): the data move the
+combinations they see and the prior holds the rest near the engineer's estimate.
+
 Uncertainty: Gauss-Newton covariance of the natural parameters at the optimum,
 Cov = s² (Jᵀ J)⁻¹ with J the Jacobian of the (Huber-)scaled residuals and s² the robust
-(1.4826 MAD)² of the used residuals (:func:`covariance`; ``Σ r²/(n - p)`` on request).
+(1.4826 MAD)² of the used residuals (:func:`covariance`; ``Σ r²/(n - p)`` on request); with
+priors, Cov = (Jᵀ J / s² + J_pᵀ J_p)⁻¹ (J_p: the prior rows).
 Residuals of 1 Hz field data are autocorrelated; the covariance then understates the spread
 (the report prints the lag-1 autocorrelation so the reader can judge; with white noise, as in
 the synthetic tests, the 95 % intervals cover the truth at about the nominal rate:
@@ -275,19 +282,24 @@ class Problem:
     """
 
     def __init__(self, model: jd.Model, pset: ParamSet, wins: list[WindowData],
-                 channels: list[ChannelSpec], dt: float = 1e-2):
+                 channels: list[ChannelSpec], dt: float = 1e-2, prior: dict | None = None):
         self.model, self.pset, self.wins, self.channels = model, pset, wins, list(channels)
         self.batch, self.t_end = stack(wins)
         self.dt = float(dt)
         self.n_used = int(np.asarray(self.batch.mask).sum())
-        if self.n_used <= pset.p:
+        self.n_data = int(np.asarray(self.batch.mask).size)  # data rows of the residual
+        self.prior = _check_prior(prior, pset)
+        if self.n_used + len(self.prior) <= pset.p:
             raise ConfigError(f"{self.n_used} usable samples cannot determine {pset.p} "
                               "parameters")
+        idx = tuple(pset.names.index(nm) for nm in self.prior)
+        self._pr = (jnp.asarray([m for m, _ in self.prior.values()], float),
+                    jnp.asarray([1.0 / s for _, s in self.prior.values()], float))
         self.n_fev = self.n_jev = self.n_gev = 0
         key = (pset.signature(), tuple((c.sim, c.shift, c.weight, c.huber) for c in channels),
-               self.dt, self.t_end)
+               self.dt, self.t_end, idx)
         if key not in _JIT:
-            _JIT[key] = _compile(pset, self.channels, self.dt, self.t_end)
+            _JIT[key] = _compile(pset, self.channels, self.dt, self.t_end, idx)
         self._f = _JIT[key]
 
     def _z(self, z):
@@ -295,18 +307,18 @@ class Problem:
 
     def residual(self, z) -> np.ndarray:
         self.n_fev += 1
-        r, _ = self._f["res"](self._z(z), self.model, self.batch)
+        r, _ = self._f["res"](self._z(z), self.model, self.batch, self._pr)
         return np.asarray(r)
 
     def jacobian(self, z) -> np.ndarray:
         self.n_jev += 1
-        return np.asarray(self._f["jac"](self._z(z), self.model, self.batch))
+        return np.asarray(self._f["jac"](self._z(z), self.model, self.batch, self._pr))
 
     def residual_and_jacobian(self, z) -> tuple[np.ndarray, np.ndarray]:
         """Residual and forward-mode Jacobian from one ``jacfwd`` pass (the primal is shared
         by the tangents: cheaper than :meth:`residual` then :meth:`jacobian`)."""
         self.n_jev += 1
-        J, r = self._f["res_jac"](self._z(z), self.model, self.batch)
+        J, r = self._f["res_jac"](self._z(z), self.model, self.batch, self._pr)
         return np.asarray(r), np.asarray(J)
 
     def loss(self, z) -> float:
@@ -315,16 +327,39 @@ class Problem:
 
     def value_and_grad(self, z):
         self.n_gev += 1
-        v, g = self._f["vg"](self._z(z), self.model, self.batch, self.n_used)
+        v, g = self._f["vg"](self._z(z), self.model, self.batch, self._pr, self.n_used)
         return float(v), np.asarray(g)
 
     def simulate(self, x) -> dict:
         """Simulated channels (numpy, (W, n)) at natural parameters ``x``."""
-        _, (ch, ok) = self._f["res"](jnp.asarray(self.pset.to_free(x)), self.model, self.batch)
+        _, (ch, ok) = self._f["res"](jnp.asarray(self.pset.to_free(x)), self.model, self.batch,
+                                     self._pr)
         return {k: np.asarray(v) for k, v in ch.items()} | {"ok": np.asarray(ok)}
 
 
-def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
+def _check_prior(prior, pset: ParamSet) -> dict:
+    """{name: (mean, sd)} in natural units, checked against the fitted names and bounds."""
+    out = {}
+    for nm, v in dict(prior or {}).items():
+        if nm not in pset.names:
+            raise ConfigError(f"prior given for {nm!r}, which is not fitted ({pset.names})")
+        try:
+            mean, sd = (float(a) for a in v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"prior of {nm!r} must be [mean, sd] (natural units), "
+                              f"got {v!r}") from None
+        i = pset.names.index(nm)
+        if not (np.isfinite(mean) and np.isfinite(sd) and sd > 0):
+            raise ConfigError(f"prior of {nm!r}: mean and sd must be finite and sd > 0, "
+                              f"got [{mean}, {sd}]")
+        if not pset.lo[i] <= mean <= pset.hi[i]:
+            raise ConfigError(f"prior mean of {nm!r} ({mean}) outside its bounds "
+                              f"[{pset.lo[i]}, {pset.hi[i]}]")
+        out[nm] = (mean, sd)
+    return out
+
+
+def _compile(pset: ParamSet, channels, dt, t_end, prior_idx=()) -> dict:
     sim_names = [c.sim for c in channels]
     saved = tuple(sorted(set(sim_names)))  # save only what is compared (tangents cost)
     weights = jnp.asarray([math.sqrt(c.weight) for c in channels])
@@ -373,21 +408,29 @@ def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
         r = jnp.stack([huber_residual(r[:, i], d) for i, d in enumerate(deltas)], axis=1)
         return r.reshape(-1)
 
-    def residual(z, model, b: Batch, adjoint):
+    pidx = jnp.asarray(prior_idx, int)
+
+    def prior_rows(z, pr):
+        """(x_i − mean_i) / sd_i of the parameters with a Gaussian prior (natural units)."""
+        if not prior_idx:
+            return jnp.zeros(0)
+        return (pset.to_natural(z)[pidx] - pr[0]) * pr[1]
+
+    def residual(z, model, b: Batch, pr, adjoint):
         ch, ok = channels(z, model, b, adjoint)
-        return tail(ch, ok, z, b), (ch, ok)
+        return jnp.concatenate([tail(ch, ok, z, b), prior_rows(z, pr)]), (ch, ok)
 
     fwd = diffrax.ForwardMode()
     rev = diffrax.RecursiveCheckpointAdjoint()
 
-    def res_jac(z, model, b: Batch):
+    def data_jac(z, model, b: Batch):
         """(Jacobian, residual): one forward-mode pass through the simulation for the
         parameters it reads, the chain rule through the (cheap) residual tail for them, and
         the output offsets' columns from the tail alone."""
         z = jnp.asarray(z, float)
         if not out_idx:
-            return jax.jacfwd(lambda zz: (lambda r: (r, r))(residual(zz, model, b, fwd)[0]),
-                              has_aux=True)(z)
+            return jax.jacfwd(lambda zz: (lambda r: (r, r))(tail(*channels(zz, model, b, fwd),
+                                                                   zz, b)), has_aux=True)(z)
         si, oi = jnp.asarray(sim_idx, int), jnp.asarray(out_idx, int)
         if sim_idx:
             def ch_of(zs):
@@ -406,12 +449,20 @@ def _compile(pset: ParamSet, channels, dt, t_end) -> dict:
         j_out = jax.jacfwd(lambda zo: tail(ch, ok, z.at[oi].set(zo), b))(z[oi])
         return jac.at[:, oi].set(j_out), r
 
-    def loss(z, model, b, n_used):
-        r, _ = residual(z, model, b, rev)
+    def res_jac(z, model, b: Batch, pr):
+        z = jnp.asarray(z, float)
+        jac, r = data_jac(z, model, b)
+        if not prior_idx:
+            return jac, r
+        return (jnp.concatenate([jac, jax.jacfwd(prior_rows)(z, pr)]),
+                jnp.concatenate([r, prior_rows(z, pr)]))
+
+    def loss(z, model, b, pr, n_used):
+        r, _ = residual(z, model, b, pr, rev)
         return 0.5 * jnp.sum(r**2) / n_used
 
-    return {"res": jax.jit(lambda z, m, b: residual(z, m, b, fwd)),
-            "jac": jax.jit(lambda z, m, b: res_jac(z, m, b)[0]),
+    return {"res": jax.jit(lambda z, m, b, pr: residual(z, m, b, pr, fwd)),
+            "jac": jax.jit(lambda z, m, b, pr: res_jac(z, m, b, pr)[0]),
             "res_jac": jax.jit(res_jac),
             "vg": jax.jit(jax.value_and_grad(loss))}
 
@@ -615,10 +666,11 @@ def covariance(prob: Problem, z, cond_limit: float = 1e12, noise: str = "mad"):
     the fit gives them little weight; they would inflate Σ r²/(n - p) (the coverage study,
     experiments/calibration/RESULTS.md, measured 100 % coverage of the nominal 95 % with it).
     ``"rms"``: Σ r²/(n - p)."""
-    r = prob.residual(z)
-    Jz = prob.jacobian(z)
+    r_all, Jz = prob.residual_and_jacobian(z)
     dxdz = prob.pset.dnatural_dfree(z)
     J = Jz / dxdz[None, :]
+    nd = prob.n_data
+    r, J, J_prior = r_all[:nd], J[:nd], J[nd:]
     n, p = prob.n_used, prob.pset.p
     if noise == "rms":
         s2 = float(r @ r / max(n - p, 1))
@@ -628,7 +680,10 @@ def covariance(prob: Problem, z, cond_limit: float = 1e12, noise: str = "mad"):
                    * n / max(n - p, 1))
     else:
         raise ConfigError(f"covariance noise {noise!r}: choose 'mad' or 'rms'")
-    cov, std, corr, cond = gauss_newton_covariance(J.T @ J, s2, cond_limit)
+    # the prior rows have unit variance by construction: (Jᵀ J / s² + J_pᵀ J_p)⁻¹
+    # = s² (Jᵀ J + s² J_pᵀ J_p)⁻¹
+    cov, std, corr, cond = gauss_newton_covariance(J.T @ J + s2 * (J_prior.T @ J_prior), s2,
+                                                   cond_limit)
     return cov, std, corr, cond
 
 

@@ -92,3 +92,49 @@ def test_bad_config_errors(case):
     with pytest.raises(ConfigError, match="optimiser"):
         wins = dyn.prepare(clean, [dyn.Window(0, 30, hole_depth=2650.0)], CHANNELS)
         dyn.fit(dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2), "newton")
+
+
+def test_prior_on_block_weight_gives_the_linear_gaussian_posterior(case):
+    """Hookload is block weight plus what the string does, so with plain least squares on the
+    hookload alone the maximum a posteriori block weight and its variance have closed forms:
+    x = (Σw² x̂ + m/sd²)/(Σw² + 1/sd²) with x̂ the data-only estimate, and
+    var = s²/(Σw² + s²/sd²) (w: 1/scale per used sample, s²: the residual variance)."""
+    base, _, clean, _ = case
+    chans = [ChannelSpec("hookload", scale=NOISE["hookload"], huber=None)]
+    ps = ParamSet(["block_weight"], base)
+    wins = dyn.prepare(clean, WINDOWS, chans, spinup=15.0)
+    x0 = 3.0e5
+    free = dyn.Problem(base, ps, wins, chans, dt=1e-2)
+    b = free.batch
+    used = np.asarray(b.mask[:, 0]) > 0
+    e = (free.simulate([x0])["hookload"] - np.asarray(b.meas[:, 0]))[used]  # sim - meas
+    w2 = np.broadcast_to(1.0 / np.asarray(b.scale[:, :1]) ** 2, used.shape)[used]
+    x_hat = x0 - np.sum(w2 * e) / np.sum(w2)
+    m, sd = x_hat - 20e3, 1.0 / np.sqrt(np.sum(w2))  # prior as strong as the data
+    x_map = (np.sum(w2) * x_hat + m / sd**2) / (np.sum(w2) + 1 / sd**2)
+    prob = dyn.Problem(base, ps, wins, chans, dt=1e-2, prior={"block_weight": (m, sd)})
+    res = dyn.fit(prob, "lm", x0=[x0], max_iter=20, ftol=1e-12, stats=False)
+    assert abs(res.x[0] - x_map) < 1.0  # [N]; x_map is 10 kN from both x_hat and m
+    # the prior row and its Jacobian column
+    z = ps.to_free(res.x)
+    r, J = prob.residual_and_jacobian(z)
+    assert r.size == prob.n_data + 1
+    np.testing.assert_allclose(r[-1], (res.x[0] - m) / sd, rtol=1e-9)
+    hz = 1e-6
+    fd = (prob.residual(z + hz)[-1] - prob.residual(z - hz)[-1]) / (2 * hz)
+    np.testing.assert_allclose(J[-1, 0], fd, rtol=1e-6)
+    # the posterior variance, with s² = Σ r²/(n - p) of the data rows
+    _, std, _, _ = dyn.covariance(prob, z, noise="rms")
+    s2 = np.sum(r[:prob.n_data] ** 2) / (prob.n_used - 1)
+    np.testing.assert_allclose(std[0], np.sqrt(s2 / (np.sum(w2) + s2 / sd**2)), rtol=1e-6)
+
+
+def test_bad_prior_errors(case):
+    base, ps, clean, _ = case
+    wins = dyn.prepare(clean, [dyn.Window(0, 30, hole_depth=2650.0)], CHANNELS)
+    for prior, match in [({"k_wob": (1.0, 0.1)}, "not fitted"),
+                         ({"mu.open_hole": (0.3, 0.0)}, "sd > 0"),
+                         ({"mu.open_hole": (0.3,)}, r"\[mean, sd\]"),
+                         ({"mu.open_hole": (2.0, 0.1)}, "outside its bounds")]:
+        with pytest.raises(ConfigError, match=match):
+            dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2, prior=prior)

@@ -93,3 +93,14 @@ def test_cli_main_reports_error(tmp_path, capsys):
     path = _cfg(tmp_path, BASE.format(t0=1, t1=2, ch="hookload", par="nope"))
     assert cli.main([path, "--no-progress"]) == 2
     assert "unknown parameter name" in capsys.readouterr().err
+
+
+def test_prior_from_config(tmp_path):
+    head = BASE.format(t0=44900, t1=44930, ch="hookload", par="mu_k")
+    prob, _, _ = cli.build_problem(cli.load_config(
+        _cfg(tmp_path, head + "prior = { mu_k = [0.2, 0.05] }\n")))
+    assert prob.prior == {"mu_k": (0.2, 0.05)}
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['priors'\]"):
+        cli.build_problem(cli.load_config(_cfg(tmp_path, head + "priors = {}\n")))
+    with pytest.raises(ConfigError, match="sd > 0"):
+        cli.build_problem(cli.load_config(_cfg(tmp_path, head + "prior = { mu_k = [0.2, 0] }\n")))

@@ -1,7 +1,9 @@
 """Calibration speed benchmark (issue 5): JAX Jacobians vs finite differences, same optimiser.
 
-    python experiments/benchmarks/calibration.py --json experiments/benchmarks/calibration_full.json
-    python experiments/benchmarks/calibration.py --quick --json /tmp/calibration_quick.json
+    cd experiments/benchmarks
+    python calibration.py --max-nfev 40 --json calibration_prior.json   # p = 4 and 20, ~6 min
+    python calibration.py --quick --json /tmp/calibration_quick.json    # 120 s log
+    python calibration.py --table calibration_prior.json                # tables of a JSON
 
 Case: the Hebron-like string with 130 m elements (20 elements, 2600 m, 60 deg hold, shoe
 1500 m), drilling for ``duration`` s (600 s = 10 min; ``--quick``: 120 s) at 1 Hz with rotary
@@ -10,8 +12,11 @@ true parameters plus white noise (5 kN, 200 N m). Fits:
 
 - p = 4: ``mu.open_hole``, ``mu.cased_hole``, ``k_wob``, ``block_weight``.
 - p = 20: ``mu.elements[i]`` for the 18 elements 2..19 (per-element friction), ``k_wob``,
-  ``block_weight``. Per-element friction is not resolvable from two surface channels (only
-  combinations are); this is a speed case, both runs end at the same (noise-floor) loss.
+  ``block_weight``. Two surface channels resolve only combinations of per-element friction, so
+  each of the 18 carries a Gaussian prior (``--prior-sd``, default 0.05 around the base value,
+  the start): the fit is the maximum a posteriori estimate, as an engineer would run it.
+  ``--prior-sd 0`` gives the unregularised case of earlier runs, a flat valley in which the two
+  fits stop at different points.
 
 Each fit is ``scipy.optimize.least_squares(method="trf")`` on the residual of
 :class:`calibration.dynamic.Problem` (jitted, ``diffrax.ForwardMode``), with identical
@@ -21,8 +26,9 @@ least-squares Jacobian of n >> p rows and is timed per gradient only) or (b) ``j
 finite differences on the same jitted residual. Compilation is done (and timed) before the
 fits. Besides each fit's wall time, every residual evaluation's loss is recorded with its time,
 giving the time each fit first came within 1e-3 / 1e-4 / 1e-5 (relative) of the better final
-loss: where the per-element friction is not resolvable (p = 20) the two stop at different
-points of a flat valley, and the wall-time ratio then mostly compares stopping rules.
+loss, and the time each first reached the loss both reach (the worse of the two final losses):
+the two fits stop by the same rule (ftol) but not at the same point, so the wall-time ratio
+alone partly compares where they stopped.
 BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
 threading, with jaxdrill's loop-hoisting setting (jaxdrill/_xla.py) applied at import.
 """
@@ -67,7 +73,7 @@ def drilling_drive(duration: float) -> jd.Drive:
         jd.Phase("drill", 200 * f, si(20, "m_per_h"), si(80, "rpm"), ramp=10 * f)])
 
 
-def case(p: int, duration: float, dt: float, seed: int = 0):
+def case(p: int, duration: float, dt: float, seed: int = 0, prior_sd: float = 0.0):
     base = hebron_like(element_length=130.0, block_weight=3e5)
     assert base.n == 20, base.n
     if p == 4:
@@ -85,7 +91,11 @@ def case(p: int, duration: float, dt: float, seed: int = 0):
                             seed=seed)
     wins = dyn.prepare(log, [dyn.Window(0.0, duration, "drill", on_bottom=True, wob0=WOB0)],
                        CHANNELS, spinup=0.0)
-    prob = dyn.Problem(base, ps, wins, CHANNELS, dt=dt)
+    # a Gaussian prior on the per-element friction (mean: the base value, the fits' start)
+    # makes the p = 20 problem well posed: the data move the combinations they resolve
+    prior = ({nm: (float(x), prior_sd) for nm, x in zip(names, ps.initial())
+              if nm.startswith("mu.elements")} if prior_sd > 0 else None)
+    prob = dyn.Problem(base, ps, wins, CHANNELS, dt=dt, prior=prior)
     return prob, ps, truth
 
 
@@ -100,11 +110,12 @@ def _timed(f, *a, reps=1):
 
 
 def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
-             variants=("jax_eager", "fd"), x_scale="1.0") -> dict:
+             variants=("jax_eager", "fd"), x_scale="1.0", prior_sd: float = 0.0,
+             seed: int = 0) -> dict:
     from scipy.optimize import least_squares
 
     t = time.perf_counter()
-    prob, ps, truth = case(p, duration, dt)
+    prob, ps, truth = case(p, duration, dt, seed=seed, prior_sd=prior_sd)
     setup = time.perf_counter() - t
     z0 = ps.to_free(ps.initial())
     # compile (and time one call of each after compilation)
@@ -120,8 +131,9 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
     prob.value_and_grad(z0)
     c_vg = time.perf_counter() - t
     _, t_vg = _timed(prob.value_and_grad, z0, reps=1)
-    n_rows = int(np.asarray(prob.batch.mask).size)
-    out = {"p": p, "names": ps.names, "truth": truth.tolist(), "start": ps.initial().tolist(),
+    n_rows = prob.n_data + len(prob.prior)
+    out = {"p": p, "prior_sd": prior_sd, "noise_seed": seed, "names": ps.names,
+           "truth": truth.tolist(), "start": ps.initial().tolist(),
            "duration_s": duration, "dt_s": dt, "n_elements": int(prob.model.n),
            "n_residuals": n_rows, "n_used": prob.n_used, "setup_s": setup,
            "compile_residual_s": c_res - t_res, "compile_jacfwd_s": c_jac - t_jac,
@@ -182,46 +194,70 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
                       "rel_err_block_weight": float(x[-1] / truth[-1] - 1)}
         print(f"  {label}: {wall:.1f} s, loss {loss:.6g}, {sol.njev} jac, "
               f"{prob.n_fev - 1} residual calls, {sol.message}", flush=True)
-    # time to reach the better of the final losses within a tolerance: stopping rules differ
-    # between the two (in a flat valley one may take many tiny steps after the other stopped)
-    best = min(out[lab]["loss"] for lab in variants)
     for lab in variants:
-        for tol_rel in (1e-3, 1e-4, 1e-5):
-            hit = [t for t, v in traces[lab] if v <= best * (1 + tol_rel)]
-            out[lab][f"time_to_loss_within_{tol_rel:g}_s"] = hit[0] if hit else None
-    for lab in variants:
-        if lab != "fd" and "fd" in out:
-            out[f"ratio_fd_over_{lab}"] = out["fd"]["wall_s"] / out[lab]["wall_s"]
-            out[f"loss_rel_diff_{lab}"] = abs(out["fd"]["loss"] - out[lab]["loss"]) / out[lab][
-                "loss"]
-            for tol_rel in (1e-3, 1e-4, 1e-5):
-                k = f"time_to_loss_within_{tol_rel:g}_s"
-                a_, b_ = out["fd"][k], out[lab][k]
-                out[f"ratio_fd_over_{lab}_to_loss_within_{tol_rel:g}"] = (
-                    a_ / b_ if a_ is not None and b_ is not None else None)
+        out[lab]["trace"] = traces[lab]
+    add_ratios(out, variants)
     return out
+
+
+def add_ratios(case: dict, variants) -> None:
+    """From the fits' traces: the time each first came within 1e-3 / 1e-4 / 1e-5 of the better
+    final loss and reached the loss both reach (the worse final loss; exactly, to 1e-9, and
+    within 1e-3 / 1e-4), and FD / JAX ratios of these and of the wall times."""
+    best = min(case[lab]["loss"] for lab in variants)
+    common = max(case[lab]["loss"] for lab in variants)
+    case["common_loss"] = common
+    keys = []
+    for lab in variants:
+        r = case[lab]
+        for tol in (1e-3, 1e-4, 1e-5):
+            hit = [t for t, v in r["trace"] if v <= best * (1 + tol)]
+            r[f"time_to_loss_within_{tol:g}_s"] = hit[0] if hit else None
+        for k, tol in (("", 1e-9), ("_within_0.001", 1e-3), ("_within_0.0001", 1e-4)):
+            hit = [t for t, v in r["trace"] if v <= common * (1 + tol)]
+            r[f"time_to_common_loss{k}_s"] = hit[0] if hit else None
+    keys = ([f"_to_loss_within_{tol:g}" for tol in (1e-3, 1e-4, 1e-5)]
+            + [f"_to_common_loss{k}" for k in ("", "_within_0.001", "_within_0.0001")])
+    for lab in variants:
+        if lab == "fd" or "fd" not in case:
+            continue
+        case[f"ratio_fd_over_{lab}"] = case["fd"]["wall_s"] / case[lab]["wall_s"]
+        case[f"loss_rel_diff_{lab}"] = abs(case["fd"]["loss"] - case[lab]["loss"]) / case[lab][
+            "loss"]
+        for k in keys:
+            t_key = "time" + k + "_s"
+            a_, b_ = case["fd"][t_key], case[lab][t_key]
+            case[f"ratio_fd_over_{lab}{k}"] = a_ / b_ if a_ is not None and b_ is not None else None
+
+
+def _fmt(v, spec, suffix=""):
+    return "" if v is None else f"{v:{spec}}{suffix}"
 
 
 def table(res: dict) -> str:
     names = {"jax": "jax.jacfwd (ForwardMode), residual and Jacobian calls separate",
              "jax_eager": "jax.jacfwd (ForwardMode), residual + Jacobian in one pass",
              "fd": "2-point finite differences"}
-    rows = ["| p | Jacobian | wall [s] | Jacobians | residual calls | final loss | "
-            "FD / this | to within 1e-4 of the best loss [s] | FD / this there |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| p | prior sd | Jacobian | wall [s] | evaluations (accepted) | residual calls | "
+            "final loss | FD / this | to within 1e-3 / 1e-4 of the loss both reach [s] | "
+            "FD / this there | to exactly that loss [s] | FD / this there |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in res["cases"]:
         for lab in names:
             if lab not in c:
                 continue
             r = c[lab]
-            ratio = c.get(f"ratio_fd_over_{lab}")
-            tt = r.get("time_to_loss_within_0.0001_s")
-            rt = c.get(f"ratio_fd_over_{lab}_to_loss_within_0.0001")
-            rows.append(f"| {c['p']} | {names[lab]} | {r['wall_s']:.1f} | {r['jacobian_calls']} "
-                        f"| {r['residual_calls']} | {r['loss']:.6f} | "
-                        f"{'' if ratio is None else f'{ratio:.2f}x'} | "
-                        f"{'-' if tt is None else f'{tt:.1f}'} | "
-                        f"{'' if rt is None else f'{rt:.2f}x'} |")
+            ev = r["jacobian_calls"] if lab == "jax_eager" else r["nfev_optimiser"]
+            t3, t4 = (_fmt(r.get(f"time_to_common_loss_within_{k}_s"), ".1f", "")
+                      for k in ("0.001", "0.0001"))
+            q3, q4 = (_fmt(c.get(f"ratio_fd_over_{lab}_to_common_loss_within_{k}"), ".2f", "x")
+                      for k in ("0.001", "0.0001"))
+            rows.append(f"| {c['p']} | {c.get('prior_sd', 0.0):g} | {names[lab]} | "
+                        f"{r['wall_s']:.1f} | {ev} ({r['iterations_njev']}) | "
+                        f"{r['residual_calls']} | {r['loss']:.6f} | "
+                        f"{_fmt(c.get(f'ratio_fd_over_{lab}'), '.2f', 'x')} | {t3} / {t4} | "
+                        f"{q3} / {q4} | {_fmt(r.get('time_to_common_loss_s'), '.1f')} | "
+                        f"{_fmt(c.get(f'ratio_fd_over_{lab}_to_common_loss'), '.2f', 'x')} |")
     rows.append("")
     rows.append("| p | residual [s] | jacfwd [s] (x residual) | residual+jacfwd [s] | reverse "
                 "grad [s] (x residual) | compile res / jacfwd / grad [s] |")
@@ -246,9 +282,25 @@ def main(argv=None):
     ap.add_argument("--max-nfev", type=int, default=30)
     ap.add_argument("--x-scale", default="1.0",
                     help="least_squares x_scale for both fits: a number (default 1) or 'jac'")
+    ap.add_argument("--prior-sd", type=float, default=0.05,
+                    help="sd of the Gaussian prior on each per-element friction factor at "
+                    "p = 20 (0: no prior, the unresolvable valley of earlier runs)")
+    ap.add_argument("--seed", type=int, default=0, help="noise seed of the synthetic log")
     ap.add_argument("--variants", default="jax_eager,fd",
                     help="comma list of jax, jax_eager, fd")
+    ap.add_argument("--table", metavar="JSON",
+                    help="print the tables of an earlier run's JSON (ratios recomputed from "
+                    "its traces) and exit")
     a = ap.parse_args(argv)
+    if a.table:
+        with open(a.table) as fh:
+            res = json.load(fh)
+        for c in res["cases"]:
+            variants = [lab for lab in ("jax", "jax_eager", "fd") if lab in c]
+            if all("trace" in c[lab] for lab in variants):
+                add_ratios(c, variants)
+        print(table(res))
+        return res
     duration = 120.0 if a.quick else 600.0
     if a.quick and a.max_nfev == 30:
         a.max_nfev = 10
@@ -257,7 +309,8 @@ def main(argv=None):
            "jax": jax.__version__, "blas_threads": 1, "cases": []}
     for p in a.p:
         res["cases"].append(run_case(p, duration, a.dt, a.tol, a.max_nfev,
-                                     a.variants.split(","), a.x_scale))
+                                     a.variants.split(","), a.x_scale,
+                                     a.prior_sd if p == 20 else 0.0, a.seed))
         if a.json:
             with open(a.json, "w") as fh:
                 json.dump(res, fh, indent=1)

@@ -65,10 +65,10 @@ def worker() -> dict:
         prob, ps, _ = cb.case(p, 60.0, 1e-2)
         z0 = jnp.asarray(ps.to_free(ps.initial()))
         row = {"case": "calibration", "p": p}
-        for name, f in [("residual", lambda z: prob._f["res"](z, prob.model, prob.batch)),
-                        ("res_jac", lambda z: prob._f["res_jac"](z, prob.model, prob.batch)),
-                        ("reverse_grad", lambda z: prob._f["vg"](z, prob.model, prob.batch,
-                                                                 prob.n_used))]:
+        a = (prob.model, prob.batch, prob._pr)
+        for name, f in [("residual", lambda z: prob._f["res"](z, *a)),
+                        ("res_jac", lambda z: prob._f["res_jac"](z, *a)),
+                        ("reverse_grad", lambda z: prob._f["vg"](z, *a, prob.n_used))]:
             row[name + "_s"], row[name + "_compile_s"] = _best(f, z0)
         out["cases"].append(row)
         print(row, file=sys.stderr, flush=True)
