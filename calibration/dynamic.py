@@ -490,6 +490,7 @@ class FitResult:
     stats_before: list[dict] = field(default_factory=list)
     stats_after: list[dict] = field(default_factory=list)
     units: list[str] = field(default_factory=list)
+    prior: dict = field(default_factory=dict)  # name -> (mean, sd), natural units
 
     def interval(self, level: float = 0.95) -> np.ndarray:
         from scipy.stats import norm
@@ -514,7 +515,7 @@ class FitResult:
                 "n_jev": self.n_jev, "n_gev": self.n_gev, "wall_s": self.wall_s,
                 "optimiser": self.optimiser, "message": self.message, "starts": self.starts,
                 "residuals_before": self.stats_before, "residuals_after": self.stats_after,
-                "units": self.units}
+                "units": self.units, "prior": {k: list(v) for k, v in self.prior.items()}}
 
 
 # -- optimisers ---------------------------------------------------------------------------
@@ -735,7 +736,7 @@ def fit(prob: Problem, optimiser: str = "lm", n_starts: int = 1, seed: int = 0,
         sa, _ = residual_stats(prob, x)
     return FitResult(pset.names, x, x0, std, cov, corr, cond, loss0, lf, [float(h) for h in hist],
                      nit, prob.n_fev, prob.n_jev, prob.n_gev, wall, optimiser, msg, starts, sb,
-                     sa, pset.units())
+                     sa, pset.units(), dict(prob.prior))
 
 
 # -- windows by rig state -----------------------------------------------------------------

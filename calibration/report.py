@@ -26,13 +26,19 @@ def markdown(res, title="Dynamic calibration") -> str:
     lines = [f"# {title}", "", f"optimiser `{res.optimiser}`: {res.message}; "
              f"{res.n_iter} iterations, {res.n_fev} residual, {res.n_jev} Jacobian, "
              f"{res.n_gev} gradient evaluations; {res.wall_s:.1f} s wall.",
-             f"loss {res.loss0:.4g} -> {res.loss:.4g} (0.5 mean squared scaled Huber residual)",
-             "", "| parameter | start | fitted ± 1 std | 95 % interval | unit |",
-             "|---|---|---|---|---|"]
+             f"loss {res.loss0:.4g} -> {res.loss:.4g} (0.5 mean squared scaled Huber residual"
+             + (", with the prior rows)" if res.prior else ")"),
+             "", "| parameter | start | fitted ± 1 std | 95 % interval | "
+             + ("prior mean ± sd | " if res.prior else "") + "unit |",
+             "|---|---|---|---|" + ("---|" if res.prior else "") + "---|"]
     ci = res.interval(0.95)
     for i, n in enumerate(res.names):
+        pr = ""
+        if res.prior:
+            pr = (f"{res.prior[n][0]:.5g} ± {res.prior[n][1]:.2g} | " if n in res.prior
+                  else "- | ")
         lines.append(f"| {n} | {res.x0[i]:.5g} | {_fmt(res.x[i], res.std[i])} | "
-                     f"{ci[i, 0]:.5g} .. {ci[i, 1]:.5g} | {res.units[i]} |")
+                     f"{ci[i, 0]:.5g} .. {ci[i, 1]:.5g} | {pr}{res.units[i]} |")
     lines += ["", f"Correlation (condition number of the scaled Gauss-Newton matrix "
               f"{res.cond:.3g}):", "", "| | " + " | ".join(res.names) + " |",
               "|---" * (len(res.names) + 1) + "|"]

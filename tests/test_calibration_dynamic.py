@@ -127,6 +127,12 @@ def test_prior_on_block_weight_gives_the_linear_gaussian_posterior(case):
     _, std, _, _ = dyn.covariance(prob, z, noise="rms")
     s2 = np.sum(r[:prob.n_data] ** 2) / (prob.n_used - 1)
     np.testing.assert_allclose(std[0], np.sqrt(s2 / (np.sum(w2) + s2 / sd**2)), rtol=1e-6)
+    # the report and the JSON say which prior was used
+    from calibration.report import markdown
+
+    md = markdown(res)
+    assert "prior mean ± sd" in md and f"{m:.5g} ± {sd:.2g}" in md and "with the prior rows" in md
+    assert res.to_dict()["prior"] == {"block_weight": [m, sd]}
 
 
 def test_bad_prior_errors(case):
