@@ -104,3 +104,47 @@ def test_prior_from_config(tmp_path):
         cli.build_problem(cli.load_config(_cfg(tmp_path, head + "priors = {}\n")))
     with pytest.raises(ConfigError, match="sd > 0"):
         cli.build_problem(cli.load_config(_cfg(tmp_path, head + "prior = { mu_k = [0.2, 0] }\n")))
+
+
+def test_cli_run_writes_report(tmp_path, problem):
+    """``jaxdrill calibrate`` end to end on the fixture's window (its compiled functions are
+    reused): the report, result JSON and a figure are written and agree with the fit."""
+    import json
+
+    ds = os.path.abspath(os.path.join(HERE, "..", "datasets"))
+    text = f"""scenario = "{ds}/calibration/dsats_assumed_string.toml"
+[log]
+format = "dsats"
+path = "{ds}/dsats_sample1/SampleData1.csv"
+bit_depth_m = 550
+bit_depth_at_s = 44900
+[[window]]
+name = "short"
+start_s = 44900
+end_s = 44930
+hole_depth_m = 560
+[[channel]]
+name = "hookload"
+huber = 3
+[[channel]]
+name = "torque"
+huber = 3
+[fit]
+parameters = {problem.pset.names!r}
+optimiser = "lm"
+max_iter = 2
+spinup_s = 10
+"""
+    p = tmp_path / "c.toml"
+    p.write_text(text.replace("'", '"'))
+    out = tmp_path / "report"
+    args = cli.build_parser().parse_args([str(p), "--out", str(out), "--no-progress"])
+    res = cli.run(args)["result"]
+    md = (out / "report.md").read_text()
+    for name in problem.pset.names:
+        assert f"| {name} |" in md
+    saved = json.loads((out / "result.json").read_text())
+    assert saved["names"] == problem.pset.names
+    np.testing.assert_allclose(saved["value"], res.x)
+    assert saved["loss"] < saved["loss0"]
+    assert list(out.glob("window_*.png"))
