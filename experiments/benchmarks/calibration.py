@@ -27,8 +27,8 @@ finite differences on the same jitted residual. Compilation is done (and timed) 
 fits. Besides each fit's wall time, every residual evaluation's loss is recorded with its time,
 giving the time each fit first came within 1e-3 / 1e-4 / 1e-5 (relative) of the better final
 loss, and the time each first reached the loss both reach (the worse of the two final losses):
-the two fits stop by the same rule (ftol) but not at the same point, so the wall-time ratio
-alone partly compares where they stopped.
+the two fits need not stop at the same point, so the wall-time ratio alone partly compares
+where they stopped.
 BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
 threading, with jaxdrill's loop-hoisting setting (jaxdrill/_xla.py) applied at import.
 """
@@ -207,7 +207,6 @@ def add_ratios(case: dict, variants) -> None:
     best = min(case[lab]["loss"] for lab in variants)
     common = max(case[lab]["loss"] for lab in variants)
     case["common_loss"] = common
-    keys = []
     for lab in variants:
         r = case[lab]
         for tol in (1e-3, 1e-4, 1e-5):
