@@ -16,10 +16,11 @@ at the logged depth when the window begins. Windows on bottom start with the bit
 ``wob0`` (the logged WOB at the start when present).
 
 Optimisers: ``lm`` (Levenberg-Marquardt, Marquardt scaling and Nielsen's damping update, on the
-Huber residuals; Jacobian by ``jax.jacfwd`` through ``diffrax.ForwardMode``: a few forward
-passes for a few parameters), ``adam`` (optax adam with an exponentially decaying step and
-early stopping; reverse-mode gradient), ``lbfgs`` (``scipy.optimize.minimize`` L-BFGS-B with the
-reverse-mode gradient: the choice for many parameters). Several starts (``n_starts``) are run and
+Huber residuals; Jacobian by ``jax.jacfwd`` through ``diffrax.ForwardMode``, computed with each
+trial point's residual in one pass so that an accepted step has it already), ``adam`` (optax
+adam with an exponentially decaying step and early stopping; reverse-mode gradient),
+``lbfgs`` (``scipy.optimize.minimize`` L-BFGS-B with the reverse-mode gradient: the choice for
+many parameters). Several starts (``n_starts``) are run and
 the lowest loss kept.
 
 Priors. ``Problem(..., prior={name: (mean, sd)})`` adds a Gaussian prior on a parameter in
@@ -520,10 +521,15 @@ class FitResult:
 
 # -- optimisers ---------------------------------------------------------------------------
 def _lm(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-10, patience=2,
-        callback=None):
-    """Levenberg-Marquardt (Marquardt 1963, Nielsen 1999 damping update) on the residual."""
+        callback=None, eager=True):
+    """Levenberg-Marquardt (Marquardt 1963, Nielsen 1999 damping update) on the residual.
+
+    ``eager``: every trial point is evaluated with its Jacobian in one forward-mode pass
+    (:meth:`Problem.residual_and_jacobian`), so an accepted step has its Jacobian already; a
+    rejected one wastes the tangents. Otherwise a trial costs a residual run and an accepted
+    step a Jacobian pass (which runs the simulation again). The iterates are the same."""
     z = np.asarray(z0, float)
-    r = prob.residual(z)
+    r, J = prob.residual_and_jacobian(z) if eager else (prob.residual(z), None)
     cost = 0.5 * float(r @ r)
     if not np.isfinite(cost):
         return z, [np.inf], 0, "the simulation failed at the start point"
@@ -533,7 +539,8 @@ def _lm(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-10, patien
     msg = f"max_iter ({max_iter}) reached"
     it = 0
     for it in range(1, max_iter + 1):
-        J = prob.jacobian(z)
+        if J is None:
+            J = prob.jacobian(z)
         g = J.T @ r
         A = J.T @ J
         if np.max(np.abs(g)) < gtol * max(1.0, cost):
@@ -543,14 +550,15 @@ def _lm(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-10, patien
         accepted = False
         while lam < 1e12:
             step = np.linalg.solve(A + lam * np.diag(D), -g)
-            rn = prob.residual(z + step)
+            rn, Jn = (prob.residual_and_jacobian(z + step) if eager
+                      else (prob.residual(z + step), None))
             cn = 0.5 * float(rn @ rn)
             pred = -(g @ step + 0.5 * step @ A @ step)
             rho = (cost - cn) / pred if pred > 0 else -1.0
             if np.isfinite(cn) and rho > 0:
                 accepted = True
                 rel = (cost - cn) / max(cost, 1e-300)
-                z, r, cost = z + step, rn, cn
+                z, r, cost, J = z + step, rn, cn, Jn
                 lam *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
                 nu = 2.0
                 break

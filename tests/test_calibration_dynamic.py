@@ -144,3 +144,19 @@ def test_bad_prior_errors(case):
                          ({"mu.open_hole": (2.0, 0.1)}, "outside its bounds")]:
         with pytest.raises(ConfigError, match=match):
             dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2, prior=prior)
+
+
+def test_lm_eager_jacobians_take_the_same_steps(case):
+    """LM with each trial's Jacobian computed in the same forward-mode pass (the default) takes
+    the same steps as LM that runs the residual and, for accepted steps, the Jacobian apart."""
+    base, ps, clean, _ = case
+    wins = dyn.prepare(clean, WINDOWS, CHANNELS, spinup=15.0)
+    prob = dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2)
+    z0 = ps.to_free(ps.initial())
+    za, ha, na, _ = dyn._lm(prob, z0, max_iter=3, eager=True)
+    n_eager = (prob.n_fev, prob.n_jev)
+    zb, hb, nb, _ = dyn._lm(prob, z0, max_iter=3, eager=False)
+    assert na == nb == 3
+    np.testing.assert_allclose(za, zb, rtol=1e-9)
+    np.testing.assert_allclose(ha, hb, rtol=1e-9)
+    assert n_eager[0] == 0  # no separate residual runs in eager mode
