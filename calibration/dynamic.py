@@ -722,10 +722,11 @@ def fit(prob: Problem, optimiser: str = "lm", n_starts: int = 1, seed: int = 0,
             bar.update(1)
             bar.set_postfix(loss=f"{loss:.4g}")
 
-    loss0 = prob.loss(z_starts[0])
     starts, best = [], None
     for k, zs in enumerate(z_starts):
         z, hist, nit, msg = OPTIMISERS[optimiser](prob, np.asarray(zs), callback=cb, **opt_kw)
+        if k == 0:
+            loss0 = hist[0]  # every optimiser's first evaluation is the loss at its start
         lf = prob.loss(z)
         starts.append({"start": np.asarray(pset.to_natural(jnp.asarray(zs))).tolist(),
                        "fitted": np.asarray(pset.to_natural(jnp.asarray(z))).tolist(),
