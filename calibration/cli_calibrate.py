@@ -17,7 +17,7 @@ The TOML file (paths relative to it; SI values unless a key says otherwise):
   ``huber`` (δ in scaled units, default 3), ``shift_s``, ``weight``.
 - ``[fit]``: ``parameters`` (names of :mod:`calibration.params`), ``bounds`` (table name ->
   [low, high]), ``prior`` (table name -> [mean, sd], natural units: a Gaussian prior, for
-  parameters the data resolve only in combination), ``optimiser`` (lm, adam, lbfgs),
+  parameters the data resolve only in combination), ``optimiser`` (lm, trf, adam, lbfgs),
   ``max_iter``, ``n_starts``, ``seed``, ``dt_s`` (simulator step, default 0.01), ``spinup_s``
   (default 20).
 - ``[report]``: ``out`` folder, ``title``.

@@ -17,7 +17,11 @@ at the logged depth when the window begins. Windows on bottom start with the bit
 
 Optimisers: ``lm`` (Levenberg-Marquardt, Marquardt scaling and Nielsen's damping update, on the
 Huber residuals; Jacobian by ``jax.jacfwd`` through ``diffrax.ForwardMode``, computed with each
-trial point's residual in one pass so that an accepted step has it already), ``adam`` (optax
+trial point's residual in one pass so that an accepted step has it already), ``trf``
+(``scipy.optimize.least_squares``' trust-region reflective method with the same eager
+Jacobians; on the calibration benchmark's 20-parameter case it reached a lower loss than
+``lm`` in fewer evaluations, 0.479624 in 26 against 0.480021 in 34,
+experiments/benchmarks/optimisers.py), ``adam`` (optax
 adam with an exponentially decaying step and early stopping; reverse-mode gradient),
 ``lbfgs`` (``scipy.optimize.minimize`` L-BFGS-B with the reverse-mode gradient: the choice for
 many parameters). Several starts (``n_starts``) are run and
@@ -641,7 +645,49 @@ def _lbfgs(prob: Problem, z0, max_iter=100, ftol=1e-9, gtol=1e-7, callback=None,
     return sol.x, hist, int(sol.nit), str(sol.message)
 
 
-OPTIMISERS = {"lm": _lm, "adam": _adam, "lbfgs": _lbfgs}
+class _Done(Exception):
+    pass
+
+
+def _trf(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-8, callback=None):
+    """``scipy.optimize.least_squares`` (trust-region reflective, unbounded: the parameters are
+    free) on the residual, for at most ``max_iter`` accepted steps. Each trial point is
+    evaluated with its Jacobian in one forward-mode pass, as in :func:`_lm`; scipy asks for the
+    Jacobian only at accepted points, where it is then at hand. The calibration benchmark
+    (experiments/benchmarks/calibration.py) times this against the same least_squares with
+    2-point finite differences."""
+    from scipy.optimize import least_squares
+
+    last, hist = {}, []
+
+    def fun(z):
+        last["z"] = np.array(z)
+        last["r"], last["J"] = prob.residual_and_jacobian(z)
+        return last["r"]
+
+    def jac(z, *_):  # once per accepted point, right after fun there
+        r = last["r"]
+        hist.append(0.5 * float(r @ r) / prob.n_used)
+        last["accepted"] = np.array(z)
+        if callback:
+            callback(len(hist) - 1, np.asarray(z), hist[-1])
+        if len(hist) > max_iter:
+            raise _Done
+        return last["J"] if np.array_equal(last["z"], z) else prob.jacobian(z)
+
+    try:
+        sol = least_squares(fun, np.asarray(z0, float), jac=jac, method="trf", x_scale=1.0,
+                            ftol=ftol, xtol=xtol, gtol=gtol, max_nfev=4 * max_iter + 10)
+    except _Done:
+        return last["accepted"], hist, max_iter, f"max_iter ({max_iter}) reached"
+    except ValueError as e:  # scipy refuses a non-finite residual at the start
+        if "initial point" not in str(e):
+            raise
+        return np.asarray(z0, float), [np.inf], 0, "the simulation failed at the start point"
+    return sol.x, hist, len(hist) - 1, str(sol.message)
+
+
+OPTIMISERS = {"lm": _lm, "trf": _trf, "adam": _adam, "lbfgs": _lbfgs}
 
 
 # -- statistics and uncertainty -----------------------------------------------------------

@@ -79,6 +79,27 @@ def test_recovers_truth_with_noise_gaps_and_spikes(case):
     assert st[("a", "hookload")]["rms"] < 2.0 * NOISE["hookload"]
 
 
+def test_trf_reaches_the_lm_optimum(case):
+    """scipy's trust-region least squares with the eager forward-mode Jacobians lands where LM
+    does (both converged far below the noise-limited accuracy of the estimate) and stops at
+    ``max_iter`` accepted steps when asked, returning the last accepted point."""
+    base, ps, _, noisy = case
+    wins = dyn.prepare(noisy, WINDOWS, CHANNELS, spinup=15.0)
+    prob = dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2)
+    lm = dyn.fit(prob, "lm", max_iter=20, ftol=1e-10, stats=False)
+    prob.n_fev = prob.n_jev = 0
+    trf = dyn.fit(prob, "trf", max_iter=20, ftol=1e-10, xtol=1e-10, stats=False)
+    np.testing.assert_allclose(trf.x, lm.x, rtol=1e-4)
+    assert abs(trf.loss - lm.loss) < 1e-8 * lm.loss
+    np.testing.assert_allclose(trf.x, list(TRUTH.values()), rtol=0.02)
+    # every trial point came with its Jacobian: the one residual-only run is fit's final loss
+    assert trf.optimiser == "trf" and trf.n_fev == 1 and trf.n_jev > 1
+    one = dyn.fit(prob, "trf", max_iter=1, stats=False)
+    assert one.message == "max_iter (1) reached" and len(one.history) == 2
+    assert one.history[1] < one.history[0]
+    np.testing.assert_allclose(one.loss, one.history[1], rtol=1e-12)
+
+
 def test_bad_config_errors(case):
     base, ps, clean, _ = case
     with pytest.raises(ConfigError, match="outside the log"):
@@ -115,6 +136,8 @@ def test_prior_on_block_weight_gives_the_linear_gaussian_posterior(case):
     prob = dyn.Problem(base, ps, wins, chans, dt=1e-2, prior={"block_weight": (m, sd)})
     res = dyn.fit(prob, "lm", x0=[x0], max_iter=20, ftol=1e-12, stats=False)
     assert abs(res.x[0] - x_map) < 1.0  # [N]; x_map is 10 kN from both x_hat and m
+    trf = dyn.fit(prob, "trf", x0=[x0], max_iter=20, ftol=1e-12, xtol=1e-12, stats=False)
+    assert abs(trf.x[0] - x_map) < 1.0
     # the prior row and its Jacobian column
     z = ps.to_free(res.x)
     r, J = prob.residual_and_jacobian(z)

@@ -153,6 +153,7 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
     kw = dict(method="trf", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev,
               x_scale=x_scale if x_scale == "jac" else float(x_scale))
     out["x_scale"] = x_scale
+    out["tol"] = tol
     traces = {}
     for label in variants:
         prob.n_fev = prob.n_jev = 0
@@ -202,8 +203,10 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
 
 def add_ratios(case: dict, variants) -> None:
     """From the fits' traces: the time each first came within 1e-3 / 1e-4 / 1e-5 of the better
-    final loss and reached the loss both reach (the worse final loss; exactly, to 1e-9, and
-    within 1e-3 / 1e-4), and FD / JAX ratios of these and of the wall times."""
+    final loss and reached the loss both reach (the worse final loss; exactly, to 1e-9, within
+    the fits' own ftol, and within 1e-3 / 1e-4), and FD / JAX ratios of these and of the wall
+    times. "Within ftol" is the headline: two losses that differ by less than the tolerance
+    both fits stop at are the same loss to those fits."""
     best = min(case[lab]["loss"] for lab in variants)
     common = max(case[lab]["loss"] for lab in variants)
     case["common_loss"] = common
@@ -212,11 +215,13 @@ def add_ratios(case: dict, variants) -> None:
         for tol in (1e-3, 1e-4, 1e-5):
             hit = [t for t, v in r["trace"] if v <= best * (1 + tol)]
             r[f"time_to_loss_within_{tol:g}_s"] = hit[0] if hit else None
-        for k, tol in (("", 1e-9), ("_within_0.001", 1e-3), ("_within_0.0001", 1e-4)):
+        for k, tol in (("", 1e-9), ("_within_0.001", 1e-3), ("_within_0.0001", 1e-4),
+                       ("_within_ftol", case.get("tol", 1e-6))):
             hit = [t for t, v in r["trace"] if v <= common * (1 + tol)]
             r[f"time_to_common_loss{k}_s"] = hit[0] if hit else None
     keys = ([f"_to_loss_within_{tol:g}" for tol in (1e-3, 1e-4, 1e-5)]
-            + [f"_to_common_loss{k}" for k in ("", "_within_0.001", "_within_0.0001")])
+            + [f"_to_common_loss{k}" for k in ("", "_within_0.001", "_within_0.0001",
+                                                "_within_ftol")])
     for lab in variants:
         if lab == "fd" or "fd" not in case:
             continue
@@ -239,8 +244,9 @@ def table(res: dict) -> str:
              "fd": "2-point finite differences"}
     rows = ["| p | prior sd | Jacobian | wall [s] | evaluations (accepted) | residual calls | "
             "final loss | FD / this | to within 1e-3 / 1e-4 of the loss both reach [s] | "
-            "FD / this there | to exactly that loss [s] | FD / this there |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "FD / this there | to exactly that loss [s] | FD / this there | to that loss within "
+            "ftol [s] | FD / this there |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in res["cases"]:
         for lab in names:
             if lab not in c:
@@ -251,12 +257,15 @@ def table(res: dict) -> str:
                       for k in ("0.001", "0.0001"))
             q3, q4 = (_fmt(c.get(f"ratio_fd_over_{lab}_to_common_loss_within_{k}"), ".2f", "x")
                       for k in ("0.001", "0.0001"))
+            q_ftol = _fmt(c.get(f"ratio_fd_over_{lab}_to_common_loss_within_ftol"), ".2f", "x")
             rows.append(f"| {c['p']} | {c.get('prior_sd', 0.0):g} | {names[lab]} | "
                         f"{r['wall_s']:.1f} | {ev} ({r['iterations_njev']}) | "
                         f"{r['residual_calls']} | {r['loss']:.6f} | "
                         f"{_fmt(c.get(f'ratio_fd_over_{lab}'), '.2f', 'x')} | {t3} / {t4} | "
                         f"{q3} / {q4} | {_fmt(r.get('time_to_common_loss_s'), '.1f')} | "
-                        f"{_fmt(c.get(f'ratio_fd_over_{lab}_to_common_loss'), '.2f', 'x')} |")
+                        f"{_fmt(c.get(f'ratio_fd_over_{lab}_to_common_loss'), '.2f', 'x')} | "
+                        f"{_fmt(r.get('time_to_common_loss_within_ftol_s'), '.1f')} | "
+                        f"{q_ftol} |")
     rows.append("")
     rows.append("| p | residual [s] | jacfwd [s] (x residual) | residual+jacfwd [s] | reverse "
                 "grad [s] (x residual) | compile res / jacfwd / grad [s] |")
@@ -294,7 +303,10 @@ def main(argv=None):
     if a.table:
         with open(a.table) as fh:
             res = json.load(fh)
+        cmd = res.get("command", "").split()
+        tol = float(cmd[cmd.index("--tol") + 1]) if "--tol" in cmd else 1e-6
         for c in res["cases"]:
+            c.setdefault("tol", tol)
             variants = [lab for lab in ("jax", "jax_eager", "fd") if lab in c]
             if all("trace" in c[lab] for lab in variants):
                 add_ratios(c, variants)
