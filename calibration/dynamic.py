@@ -316,8 +316,9 @@ class Problem:
         return np.asarray(r)
 
     def jacobian(self, z) -> np.ndarray:
-        self.n_jev += 1
-        return np.asarray(self._f["jac"](self._z(z), self.model, self.batch, self._pr))
+        """Forward-mode Jacobian: the pass of :meth:`residual_and_jacobian` (one compiled
+        function for both; the residual rides along at no extra cost)."""
+        return self.residual_and_jacobian(z)[1]
 
     def residual_and_jacobian(self, z) -> tuple[np.ndarray, np.ndarray]:
         """Residual and forward-mode Jacobian from one ``jacfwd`` pass (the primal is shared
@@ -467,7 +468,6 @@ def _compile(pset: ParamSet, channels, dt, t_end, prior_idx=()) -> dict:
         return 0.5 * jnp.sum(r**2) / n_used
 
     return {"res": jax.jit(lambda z, m, b, pr: residual(z, m, b, pr, fwd)),
-            "jac": jax.jit(lambda z, m, b, pr: res_jac(z, m, b, pr)[0]),
             "res_jac": jax.jit(res_jac),
             "vg": jax.jit(jax.value_and_grad(loss))}
 

@@ -144,6 +144,8 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
            "fd_jacobian_estimate_s": t_res * p}
     print(f"p={p}: residual {t_res:.2f} s, jacfwd {t_jac:.2f} s "
           f"({t_jac / t_res:.2f}x), reverse grad {t_vg:.2f} s ({t_vg / t_res:.2f}x)", flush=True)
+    # Problem.jacobian is the residual_and_jacobian pass (one compiled function, since session
+    # 7; earlier JSONs timed a separate jacfwd): the second compile here is then a cache hit
     t = time.perf_counter()
     prob.residual_and_jacobian(z0)
     c_rj = time.perf_counter() - t
