@@ -83,6 +83,14 @@ class Drive(eqx.Module):
     phase_names: tuple = eqx.field(static=True, default=())
     phase_starts: tuple = eqx.field(static=True, default=())
 
+    def unlabelled(self) -> Drive:
+        """The same schedules without the phase labels. The labels are static (plots and
+        summaries read them), so ``simulate`` drops them: drives that differ only in their
+        phase names or start times then share one compiled simulation."""
+        if not self.phase_names and not self.phase_starts:
+            return self
+        return Drive(self.block_velocity, self.rotary_speed, self.flow)
+
     def block_displacement(self, t):
         """Block travel since t = 0 [m, down positive]."""
         return self.block_velocity.integral(t)

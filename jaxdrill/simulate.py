@@ -130,6 +130,8 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         raise ValueError("t1 must be > 0 [s]")
     if not dt > 0:
         raise ValueError("dt must be > 0 [s]")
+    if isinstance(drive, Drive):
+        drive = drive.unlabelled()  # static labels would key a new compilation
     if y0 is None:
         model, y0 = place(model, hole_depth, wob0)
     term, channels_fn, args = vector_field, surface_channels, (model, drive)

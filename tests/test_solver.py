@@ -207,3 +207,34 @@ def test_channels_selects_what_is_saved_and_names_unknown_ones():
         np.testing.assert_array_equal(np.asarray(some.channels[k]), np.asarray(full.channels[k]))
     with pytest.raises(ValueError, match="hook_load.*available: .*hookload"):
         jd.simulate(model, drive, 3.0, y0=y0, channels=("hook_load",))
+
+
+def test_drives_that_differ_only_in_phase_labels_share_one_compilation():
+    """Phase names and start times are static labels (plots, summaries): ``simulate`` drops
+    them, so a second drive with other labels but the same schedule shapes compiles nothing
+    new, and gives what its own schedules give."""
+    compiles = []
+
+    def listen(event, duration, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    model = jd.build_model(uniform_string(500.0, 3), straight_well(0.0, 1000.0))
+    rpm = si(60.0, "rpm")
+    up = jd.drive_from_phases([jd.Phase("rotate_off_bottom", 4.0, 0.0, rpm, ramp=1.0)])
+    down = jd.drive_from_phases([jd.Phase("pooh_rotate", 1.0, -0.1, rpm, ramp=0.5),
+                                 jd.Phase("back_ream", 3.0, -0.1, rpm, ramp=0.5)])
+    other = jd.drive_from_phases([jd.Phase("back_ream", 2.0, -0.2, rpm, ramp=0.5),
+                                  jd.Phase("pooh_rotate", 2.0, -0.2, rpm, ramp=0.5,
+                                           name="ream up")])
+    assert other.phase_names != down.phase_names and other.phase_starts != down.phase_starts
+    assert down.unlabelled().phase_names == () and up.unlabelled() is not up
+    a = jd.simulate(model, down, 4.0, save_every=0.5)
+    n = len(compiles)
+    b = jd.simulate(model, other, 4.0, save_every=0.5)
+    assert len(compiles) == n, f"{len(compiles) - n} new compilations"
+    assert n > 0  # the listener sees compilations at all
+    # the second run followed its own schedule (block pulled twice as fast from 0.5 s on)
+    ha, hb = np.asarray(a.hookload), np.asarray(b.hookload)
+    assert np.all(np.isfinite(hb)) and not np.allclose(ha, hb)
