@@ -220,20 +220,25 @@ def test_drives_that_differ_only_in_phase_labels_share_one_compilation():
             compiles.append(duration)
 
     jax.monitoring.register_event_duration_secs_listener(listen)
-    model = jd.build_model(uniform_string(500.0, 3), straight_well(0.0, 1000.0))
-    rpm = si(60.0, "rpm")
-    up = jd.drive_from_phases([jd.Phase("rotate_off_bottom", 4.0, 0.0, rpm, ramp=1.0)])
-    down = jd.drive_from_phases([jd.Phase("pooh_rotate", 1.0, -0.1, rpm, ramp=0.5),
-                                 jd.Phase("back_ream", 3.0, -0.1, rpm, ramp=0.5)])
-    other = jd.drive_from_phases([jd.Phase("back_ream", 2.0, -0.2, rpm, ramp=0.5),
-                                  jd.Phase("pooh_rotate", 2.0, -0.2, rpm, ramp=0.5,
-                                           name="ream up")])
-    assert other.phase_names != down.phase_names and other.phase_starts != down.phase_starts
-    assert down.unlabelled().phase_names == () and up.unlabelled() is not up
-    a = jd.simulate(model, down, 4.0, save_every=0.5)
-    n = len(compiles)
-    b = jd.simulate(model, other, 4.0, save_every=0.5)
-    assert len(compiles) == n, f"{len(compiles) - n} new compilations"
+    try:
+        model = jd.build_model(uniform_string(500.0, 3), straight_well(0.0, 1000.0))
+        rpm = si(60.0, "rpm")
+        up = jd.drive_from_phases([jd.Phase("rotate_off_bottom", 4.0, 0.0, rpm, ramp=1.0)])
+        down = jd.drive_from_phases([jd.Phase("pooh_rotate", 1.0, -0.1, rpm, ramp=0.5),
+                                     jd.Phase("back_ream", 3.0, -0.1, rpm, ramp=0.5)])
+        other = jd.drive_from_phases([jd.Phase("back_ream", 2.0, -0.2, rpm, ramp=0.5),
+                                      jd.Phase("pooh_rotate", 2.0, -0.2, rpm, ramp=0.5,
+                                               name="ream up")])
+        assert other.phase_names != down.phase_names and other.phase_starts != down.phase_starts
+        assert down.unlabelled().phase_names == () and up.unlabelled() is not up
+        a = jd.simulate(model, down, 4.0, save_every=0.5)
+        n = len(compiles)
+        b = jd.simulate(model, other, 4.0, save_every=0.5)
+        assert len(compiles) == n, f"{len(compiles) - n} new compilations"
+    finally:  # older JAX has no public unregister: the listener then only appends
+        unregister = getattr(jax.monitoring, "unregister_event_duration_listener", None)
+        if unregister is not None:
+            unregister(listen)
     assert n > 0  # the listener sees compilations at all
     # the second run followed its own schedule (block pulled twice as fast from 0.5 s on)
     ha, hb = np.asarray(a.hookload), np.asarray(b.hookload)
