@@ -666,6 +666,8 @@ def _trf(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-8, callba
         return last["r"]
 
     def jac(z, *_):  # once per accepted point, right after fun there
+        if not np.array_equal(last["z"], z):  # not expected of scipy; keeps r and J together
+            fun(z)
         r = last["r"]
         hist.append(0.5 * float(r @ r) / prob.n_used)
         last["accepted"] = np.array(z)
@@ -673,7 +675,7 @@ def _trf(prob: Problem, z0, max_iter=30, ftol=1e-6, xtol=1e-8, gtol=1e-8, callba
             callback(len(hist) - 1, np.asarray(z), hist[-1])
         if len(hist) > max_iter:
             raise _Done
-        return last["J"] if np.array_equal(last["z"], z) else prob.jacobian(z)
+        return last["J"]
 
     try:
         sol = least_squares(fun, np.asarray(z0, float), jac=jac, method="trf", x_scale=1.0,
