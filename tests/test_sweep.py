@@ -71,6 +71,11 @@ _SCRIPT = textwrap.dedent("""
 """)
 
 
+def _finished_chunk(name):
+    """A written chunk file; a kill can leave the ``.tmp`` of the chunk being written."""
+    return name.startswith("chunk_") and not name.endswith(".tmp")
+
+
 def test_resume_after_kill(tmp_path):
     out = str(tmp_path / "r")
     script = tmp_path / "run.py"
@@ -80,7 +85,7 @@ def test_resume_after_kill(tmp_path):
     try:
         deadline = time.time() + 60
         while time.time() < deadline:
-            n = len([f for f in os.listdir(out) if f.startswith("chunk_")]) \
+            n = len([f for f in os.listdir(out) if _finished_chunk(f)]) \
                 if os.path.isdir(out) else 0
             if n >= 3 or proc.poll() is not None:
                 break
@@ -91,7 +96,7 @@ def test_resume_after_kill(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    chunks = sorted(f for f in os.listdir(out) if f.startswith("chunk_"))
+    chunks = sorted(f for f in os.listdir(out) if _finished_chunk(f))
     n_done = len(chunks)
     assert 3 <= n_done < 10  # killed midway: 10 chunks in all
     design = grid_design(a=np.linspace(1, 3, 10), b=[0.1, 0.3, 0.5, 0.7])
