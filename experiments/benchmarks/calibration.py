@@ -22,13 +22,15 @@ Each fit is ``scipy.optimize.least_squares(method="trf")`` on the residual of
 :class:`calibration.dynamic.Problem` (jitted, ``diffrax.ForwardMode``), with identical
 tolerances, fed (a) the JAX Jacobian (``jax.jacfwd`` through ``ForwardMode``; for p = 20 the
 reverse-mode alternative, one ``jax.vjp`` per residual row, is far more expensive for a
-least-squares Jacobian of n >> p rows and is timed per gradient only) or (b) ``jac="2-point"``
-finite differences on the same jitted residual. Compilation is done (and timed) before the
-fits. Besides each fit's wall time, every residual evaluation's loss is recorded with its time,
-giving the time each fit first came within 1e-3 / 1e-4 / 1e-5 (relative) of the better final
-loss, and the time each first reached the loss both reach (the worse of the two final losses):
-the two fits need not stop at the same point, so the wall-time ratio alone partly compares
-where they stopped.
+least-squares Jacobian of n >> p rows and is timed per gradient only) or (b) finite differences
+on the same jitted residual: ``jac="2-point"`` (variant ``fd``, p residual runs per Jacobian) or
+``jac="3-point"`` (``fd3``, 2p runs; second-order accurate, the baseline that follows the JAX
+fit's path where the 2-point Jacobian's error sends its fit elsewhere). Compilation is done
+(and timed) before the fits. Besides each fit's wall time, every residual evaluation's loss
+is recorded with its time, giving the time each fit first came within 1e-3 / 1e-4 / 1e-5
+(relative) of the better final loss, and the time each first reached the loss both reach (the
+worse of the two final losses): the two fits need not stop at the same point, so the wall-time
+ratio alone partly compares where they stopped.
 BLAS threads are pinned to 1 (set before numpy is imported); XLA keeps its default CPU
 threading, with jaxdrill's loop-hoisting setting (jaxdrill/_xla.py) applied at import.
 """
@@ -182,7 +184,7 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
             return prob.jacobian(z)
 
         fun, jac = {"jax": (fun_plain, prob.jacobian), "jax_eager": (fun_eager, jac_eager),
-                    "fd": (fun_plain, "2-point")}[label]
+                    "fd": (fun_plain, "2-point"), "fd3": (fun_plain, "3-point")}[label]
         t = t_start[0] = time.perf_counter()
         sol = least_squares(fun, z0, jac=jac, **kw)
         wall = time.perf_counter() - t
@@ -201,6 +203,9 @@ def run_case(p: int, duration: float, dt: float, tol: float, max_nfev: int,
         out[lab]["trace"] = traces[lab]
     add_ratios(out, variants)
     return out
+
+
+FD_VARIANTS = ("fd", "fd3")
 
 
 def add_ratios(case: dict, variants) -> None:
@@ -224,8 +229,9 @@ def add_ratios(case: dict, variants) -> None:
     keys = ([f"_to_loss_within_{tol:g}" for tol in (1e-3, 1e-4, 1e-5)]
             + [f"_to_common_loss{k}" for k in ("", "_within_0.001", "_within_0.0001",
                                                 "_within_ftol")])
+    # each finite-difference baseline (fd: 2-point, fd3: 3-point) against each JAX variant
     for lab in variants:
-        if lab == "fd" or "fd" not in case:
+        if lab in FD_VARIANTS or "fd" not in case:
             continue
         case[f"ratio_fd_over_{lab}"] = case["fd"]["wall_s"] / case[lab]["wall_s"]
         case[f"loss_rel_diff_{lab}"] = abs(case["fd"]["loss"] - case[lab]["loss"]) / case[lab][
@@ -234,6 +240,22 @@ def add_ratios(case: dict, variants) -> None:
             t_key = "time" + k + "_s"
             a_, b_ = case["fd"][t_key], case[lab][t_key]
             case[f"ratio_fd_over_{lab}{k}"] = a_ / b_ if a_ is not None and b_ is not None else None
+    if "fd3" in variants:
+        # the 3-point baseline against each other fit, with the loss both of that pair reach
+        for lab in variants:
+            if lab == "fd3":
+                continue
+            pair = max(case["fd3"]["loss"], case[lab]["loss"])
+            case[f"fd3_vs_{lab}_common_loss"] = pair
+            case[f"loss_rel_diff_fd3_{lab}"] = abs(case["fd3"]["loss"] - case[lab]["loss"]) / (
+                case[lab]["loss"])
+            case[f"ratio_fd3_over_{lab}"] = case["fd3"]["wall_s"] / case[lab]["wall_s"]
+            for k, tol in (("", 1e-9), ("_within_0.0001", 1e-4),
+                           ("_within_ftol", case.get("tol", 1e-6))):
+                t_a, t_b = ([t for t, v in case[m]["trace"] if v <= pair * (1 + tol)]
+                            for m in ("fd3", lab))
+                case[f"ratio_fd3_over_{lab}_to_pair_loss{k}"] = (
+                    t_a[0] / t_b[0] if t_a and t_b else None)
 
 
 def _fmt(v, spec, suffix=""):
@@ -243,7 +265,7 @@ def _fmt(v, spec, suffix=""):
 def table(res: dict) -> str:
     names = {"jax": "jax.jacfwd (ForwardMode), residual and Jacobian calls separate",
              "jax_eager": "jax.jacfwd (ForwardMode), residual + Jacobian in one pass",
-             "fd": "2-point finite differences"}
+             "fd": "2-point finite differences", "fd3": "3-point finite differences"}
     rows = ["| p | prior sd | Jacobian | wall [s] | evaluations (accepted) | residual calls | "
             "final loss | FD / this | to within 1e-3 / 1e-4 of the loss both reach [s] | "
             "FD / this there | to exactly that loss [s] | FD / this there | to that loss within "
@@ -268,6 +290,19 @@ def table(res: dict) -> str:
                         f"{_fmt(c.get(f'ratio_fd_over_{lab}_to_common_loss'), '.2f', 'x')} | "
                         f"{_fmt(r.get('time_to_common_loss_within_ftol_s'), '.1f')} | "
                         f"{q_ftol} |")
+    if any("fd3" in c for c in res["cases"]):
+        rows += ["", "3-point finite differences against each other fit (the loss both of the "
+                 "pair reach):", "",
+                 "| p | other fit | final loss 3-point / other | 3-point / other: wall | to "
+                 "within 1e-4 of the pair's loss | within ftol | exactly |",
+                 "|---|---|---|---|---|---|---|"]
+        for c in res["cases"]:
+            for lab in (x for x in names if x in c and x != "fd3" and "fd3" in c):
+                q = [_fmt(c.get(f"ratio_fd3_over_{lab}{k}"), ".2f", "x") for k in
+                     ("", "_to_pair_loss_within_0.0001", "_to_pair_loss_within_ftol",
+                      "_to_pair_loss")]
+                rows.append(f"| {c['p']} | {names[lab]} | {c['fd3']['loss']:.6f} / "
+                            f"{c[lab]['loss']:.6f} | " + " | ".join(q) + " |")
     rows.append("")
     rows.append("| p | residual [s] | jacfwd [s] (x residual) | residual+jacfwd [s] | reverse "
                 "grad [s] (x residual) | compile res / jacfwd / grad [s] |")
@@ -297,7 +332,7 @@ def main(argv=None):
                     "p = 20 (0: no prior, the unresolvable valley of earlier runs)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed of the synthetic log")
     ap.add_argument("--variants", default="jax_eager,fd",
-                    help="comma list of jax, jax_eager, fd")
+                    help="comma list of jax, jax_eager, fd (2-point), fd3 (3-point)")
     ap.add_argument("--table", metavar="JSON",
                     help="print the tables of an earlier run's JSON (ratios recomputed from "
                     "its traces) and exit")
@@ -309,7 +344,7 @@ def main(argv=None):
         tol = float(cmd[cmd.index("--tol") + 1]) if "--tol" in cmd else 1e-6
         for c in res["cases"]:
             c.setdefault("tol", tol)
-            variants = [lab for lab in ("jax", "jax_eager", "fd") if lab in c]
+            variants = [lab for lab in ("jax", "jax_eager", "fd", "fd3") if lab in c]
             if all("trace" in c[lab] for lab in variants):
                 add_ratios(c, variants)
         print(table(res))
