@@ -87,7 +87,7 @@ from .model import (
     stiffness_matrices,
     string_channels,
 )
-from .solver import Extra, StepHooks, semi_implicit_step
+from .solver import DriveSample, Extra, StepHooks, sample_drive, semi_implicit_step
 
 __all__ = ["TopDrive", "Autodriller", "Control", "SurfaceState", "ControlledState",
            "MODES", "pipe_impedance", "first_torsional_mode", "plain_pi", "soft_torque",
@@ -219,9 +219,9 @@ class Control(eqx.Module):
     top_drive: TopDrive | None = None
     autodriller: Autodriller | None = None
 
-    def step_hooks(self, model, drive, t0, t1, y0):
+    def step_hooks(self, model, drive, t0, t1, y0, ds=None):
         """The hooks of :func:`jaxdrill.solver.semi_implicit_step` (see :func:`step_hooks`)."""
-        return step_hooks(model, drive, self, t0, t1, y0)
+        return step_hooks(model, drive, self, t0, t1, y0, ds)
 
 
 class SurfaceState(NamedTuple):
@@ -340,23 +340,25 @@ def _surface_loads(model, y: State, delta, v_blk, _unused, w_td):
 
 
 # -- the surface in the semi-implicit step (hooks of jaxdrill.solver._system) ----------------
-def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState) -> StepHooks:
+def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState,
+               ds: DriveSample | None = None) -> StepHooks:
     """The surface's part of one implicit step: block kinematics (prescribed or the
     autodriller's constant velocity over the step), the top drive's speed as a bordered extra
-    unknown driving spring 1 (or the prescribed speed), and the surface state's update."""
+    unknown driving spring 1 (or the prescribed speed), and the surface state's update.
+    ``ds``: the drive's set-points over the step (:func:`jaxdrill.solver.sample_drive`)."""
     ys, sf = y0
     td, ad = control.top_drive, control.autodriller
     h = t1 - t0
+    ds = sample_drive(drive, t0, t1) if ds is None else ds
     if ad is None:
-        block = (drive.block_displacement(t0), drive.block_displacement(t1),
-                 drive.block_displacement(0.5 * (t0 + t1)), drive.block_velocity(t1))
+        block = ds.block
     else:
         b0 = sf.block_position
         b1 = b0 + h * sf.block_velocity
         block = (b0, b1, 0.5 * (b0 + b1), sf.block_velocity)
     v_blk1 = block[3]
-    da = drive.rotation(t1) - drive.rotation(t0)
-    w_set1 = drive.rotary_speed(t1)
+    da = ds.a1 - ds.a0
+    w_set1 = ds.w1
     kt0, ct0 = model.k_torsion[0], model.c_torsion[0]
 
     def delta_mid(w_td):
@@ -398,13 +400,13 @@ def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState) -> S
             qf = sf.td_torque_filtered + (q1 - sf.td_torque_filtered) * (
                 -jnp.expm1(-h / td.torque_filter))
         if ad is None:
-            v_next = drive.block_velocity(t1)
+            v_next = ds.block[3]
             e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
         else:
             e_w = ad.wob_set(t1) - (sf.hookload_off_bottom - hl)
             e_q = ad.torque_set(t1) - q1
             e_p = _dp_error(model, drive, ad, t1, string)
-            v_next = ad.update(t1, h, sf.block_velocity, drive.block_velocity(t1),
+            v_next = ad.update(t1, h, sf.block_velocity, ds.block[3],
                                sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
         surf = SurfaceState(td_angle=delta1, td_speed=w_td1, td_integral=integral,
                             td_excess=excess, td_torque_filtered=qf, td_torque=tm,

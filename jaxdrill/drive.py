@@ -57,20 +57,38 @@ class Schedule(eqx.Module):
 
     def integral(self, t):
         """∫₀ᵗ value dτ (exact for the piecewise-linear and sine parts)."""
+        return self.sample(t)[1]
+
+    def sample(self, t):
+        """(value, ∫₀ᵗ value dτ) at ``t`` (scalar or array) from one knot search: what a time
+        step reads (several times at once keep one search and one table of running
+        integrals). The value is ``self(t)`` up to rounding."""
         tk, vk = self.t, self.value
-        cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * jnp.diff(tk) * (vk[1:] + vk[:-1]))])
-        t = jnp.asarray(t)
-        k = jnp.clip(jnp.searchsorted(tk, t, side="right") - 1, 0, tk.size - 1)
-        vt = jnp.interp(t, tk, vk)
-        inside = cum[k] + 0.5 * (t - tk[k]) * (vk[k] + vt)
-        before = vk[0] * (t - tk[0])  # t < t[0]: hold first value (from t[0] backwards)
-        lin = jnp.where(t < tk[0], before, inside) + vk[0] * tk[0]
+        t = jnp.asarray(t, dtype=float)
+        if tk.size == 1:
+            vt = jnp.broadcast_to(vk[0], t.shape)
+            lin = vk[0] * t
+        else:
+            seg = 0.5 * jnp.diff(tk) * (vk[1:] + vk[:-1])
+            cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg)])
+            k = jnp.clip(jnp.searchsorted(tk, t, side="right") - 1, 0, tk.size - 1)
+            j = jnp.minimum(k, tk.size - 2)  # the segment [t_j, t_j+1] (the last beyond the end)
+            dt_k = tk[j + 1] - tk[j]
+            lam = jnp.clip((t - tk[j]) / jnp.where(dt_k > 0, dt_k, 1.0), 0.0, 1.0)
+            vt = jnp.where(t < tk[0], vk[0],
+                           jnp.where(k == tk.size - 1, vk[-1], vk[j] + lam * (vk[j + 1] - vk[j])))
+            inside = cum[k] + 0.5 * (t - tk[k]) * (vk[k] + vt)
+            before = vk[0] * (t - tk[0])  # t < t[0]: hold first value (from t[0] backwards)
+            lin = jnp.where(t < tk[0], before, inside) + vk[0] * tk[0]
         if self.sine_amplitude.size == 0:
-            return lin
-        tt = jnp.clip(jnp.asarray(t)[..., None], self.sine_start, self.sine_end)
+            return vt, lin
+        tt, on = self._sine_masks(t)
         w = 2 * jnp.pi / self.sine_period
-        sine = self.sine_amplitude / w * (1.0 - jnp.cos(w * (tt - self.sine_start)))
-        return lin + jnp.sum(sine, axis=-1)
+        phase = w * (tt - self.sine_start)
+        value = vt + jnp.sum(jnp.where(on, self.sine_amplitude * jnp.sin(phase), 0.0), axis=-1)
+        tc = jnp.clip(tt, self.sine_start, self.sine_end)
+        sine = self.sine_amplitude / w * (1.0 - jnp.cos(w * (tc - self.sine_start)))
+        return value, lin + jnp.sum(sine, axis=-1)
 
 
 class Drive(eqx.Module):

@@ -189,13 +189,14 @@ def flow_at(drive, t):
     return jnp.asarray(0.0) if getattr(drive, "flow", None) is None else drive.flow(t)
 
 
-def motor_state(model: Model, drive, t, y):
+def motor_state(model: Model, drive, t, y, flow=None):
     """(rotor speed relative to the stator [rad/s], motor torque [N m], flow [m³/s]) at a state.
 
     The torque the rotor transmits is the spring torque below the stator, which itself depends
-    on the rotor speed through the damper; the scalar equation is solved by Newton."""
+    on the rotor speed through the damper; the scalar equation is solved by Newton. ``flow``:
+    the pump flow at ``t`` if already known."""
     j = model.motor.index
-    q = flow_at(drive, t)
+    q = flow_at(drive, t) if flow is None else flow
     _, q_el = spring_elastic(model, y.u, y.phi, y.motor)
     dw = y.w[j] - (y.w[j - 1] if j > 0 else drive.rotary_speed(t))
     c = model.c_torsion[j]

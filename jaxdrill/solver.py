@@ -74,6 +74,7 @@ from .model import (
 from .motor import rotor_speed, solve_motor_speed
 
 __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step", "Extra", "StepHooks",
+           "DriveSample", "sample_drive",
            "prescribed_hooks"]
 
 
@@ -253,17 +254,40 @@ class StepHooks(NamedTuple):
     finish: Callable | None = None
 
 
-def prescribed_hooks(model, drive, t0, t1, y0: State) -> StepHooks:
-    """The core simulator: block and top-drive rotation prescribed by ``drive``."""
+class DriveSample(NamedTuple):
+    """What one step [t₀, t₁] reads from the drive: ``block`` = (b₀, b₁, b_mid, v_block(t₁)),
+    the top-drive angle at t₀ and t₁ and speed at t₁, and the pump flow at t₀ and t₁."""
+
+    block: tuple
+    a0: jnp.ndarray
+    a1: jnp.ndarray
+    w1: jnp.ndarray
+    flow0: jnp.ndarray
+    flow1: jnp.ndarray
+
+
+def sample_drive(drive, t0, t1) -> DriveSample:
+    """The drive over one step, one knot search per schedule (the step's Newton iterations
+    and its differentiable update read these values; evaluated once, the step's traced
+    program is smaller)."""
+    v, b = drive.block_velocity.sample(jnp.stack([t0, t1, 0.5 * (t0 + t1)]))
+    w, a = drive.rotary_speed.sample(jnp.stack([t0, t1]))
+    q = flow_at(drive, jnp.stack([t0, t1])) * jnp.ones(2)
+    return DriveSample((b[0], b[1], b[2], v[1]), a[0], a[1], w[1], q[0], q[1])
+
+
+def prescribed_hooks(model, drive, t0, t1, y0: State, ds: DriveSample | None = None
+                     ) -> StepHooks:
+    """The core simulator: block and top-drive rotation prescribed by ``drive`` (``ds``: its
+    values over the step, :func:`sample_drive`, computed here if not given)."""
     del model
-    block = (drive.block_displacement(t0), drive.block_displacement(t1),
-             drive.block_displacement(0.5 * (t0 + t1)), drive.block_velocity(t1))
-    return StepHooks(y0, block, drive.rotary_speed(t1))
+    ds = sample_drive(drive, t0, t1) if ds is None else ds
+    return StepHooks(y0, ds.block, ds.w1)
 
 
-def _system(model, drive, control, t0, t1, y0):
+def _system(model, drive, control, t0, t1, y0, ds: DriveSample):
     """The implicit equation of one step: ((x0, z0), newton_update(x, z), finish(x, z), tols);
-    finish returns (new state, new rock surface).
+    finish returns (new state, new rock surface). ``ds``: the drive over the step.
 
     x (N, 2) are the new velocities (v, ω); z (k,) the bordered extra unknowns (:class:`Extra`):
     the mud motor's rotor speed relative to the stator (the motor angle advances by the
@@ -271,19 +295,18 @@ def _system(model, drive, control, t0, t1, y0):
     surface hooks add (a dynamic top drive's speed). Each is one bordered row and column on the
     block-tridiagonal system: A Y = [−R, B] by one block-Thomas sweep with k + 1 right-hand
     sides, then the k x k Schur complement."""
-    hooks = (prescribed_hooks(model, drive, t0, t1, y0) if control is None
-             else control.step_hooks(model, drive, t0, t1, y0))
+    hooks = (prescribed_hooks(model, drive, t0, t1, y0, ds) if control is None
+             else control.step_hooks(model, drive, t0, t1, y0, ds))
     ys = hooks.string
     h = t1 - t0
     b0, b1, bm, v_blk1 = hooks.block
     w_top = hooks.w_top
-    a0, a1 = drive.rotation(t0), drive.rotation(t1)
-    db, da = b1 - b0, a1 - a0
+    db, da = b1 - b0, ds.a1 - ds.a0
     m, jz = model.mass, model.inertia
     ka, kt = model.k_axial, model.k_torsion
     ca_, ct_ = model.c_axial, model.c_torsion
     has_motor = model.motor is not None
-    flow1 = flow_at(drive, t1)
+    flow1 = ds.flow1
 
     extras = tuple(hooks.extras)
     if has_motor:
@@ -291,7 +314,7 @@ def _system(model, drive, control, t0, t1, y0):
         r_min = jnp.min(jax.lax.stop_gradient(model.contact_radius))
         # initial motor speed: the motor law at the start of the step (not 0: a Newton start
         # far from the root makes the bit's friction-like TOB law flip sign)
-        extras = (Extra(z0=motor_state(model, drive, t0, ys)[0], spring=mp.index,
+        extras = (Extra(z0=motor_state(model, drive, t0, ys, flow=ds.flow0)[0], spring=mp.index,
                         angle0=ys.motor, angle_coef=0.5 * h,
                         residual=lambda wm, t: wm - rotor_speed(flow1, t, mp),
                         tol=(1.0 / r_min, 1.0),
@@ -483,7 +506,8 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     Returns (y1, err): ``err`` is the last Newton update in units of the tolerance (the step
     converged when err <= 1; inf when the state is not finite).
     """
-    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0))
+    ds = sample_drive(drive, t0, t1)
+    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0, ds))
     (x0, z0), update_c, _, tols = _system(*const)
     r = jax.lax.stop_gradient(model.contact_radius)
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
@@ -521,7 +545,7 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
 
     _, x_star, z_star, err = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf))
     x_star, z_star = jax.lax.stop_gradient((x_star, z_star))
-    _, update, finish, _ = _system(model, drive, control, t0, t1, y0)
+    _, update, finish, _ = _system(model, drive, control, t0, t1, y0, ds)
     dx, dz = update(x_star, z_star)  # differentiable, and one more (quadratic) update
     x1, z1 = x_star + dx, z_star + dz
     y1, s1 = finish(x1, z1)

@@ -76,6 +76,18 @@ def test_schedule_integral_is_the_exact_integral():
         for t in (3.0, 29.0, 41.5, 63.0, 80.0):
             ref, _ = quad(f, 0.0, t, limit=400, points=[7.0, 30.0, 33.0, 50.0, 52.0])
             assert float(sched.integral(t)) == pytest.approx(ref, abs=1e-7)
+        # what a time step reads: value and integral from one knot search, several times at
+        # once, the value as jnp.interp (plus the rocking sine) gives it
+        ts = np.concatenate([np.linspace(-5.0, 90.0, 401), np.asarray(sched.t)])
+        v, i = sched.sample(ts)
+        np.testing.assert_allclose(v, [f(t) for t in ts], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(i, sched.integral(ts), rtol=0, atol=1e-12)
+    # a single knot, a repeated knot (a jump) and a repeated last knot
+    for t_k, v_k in (([3.0], [2.0]), ([0.0, 1.0, 1.0, 2.0], [0.0, 1.0, 3.0, 3.0]),
+                     ([0.0, 1.0, 2.0, 2.0], [0.0, 1.0, 3.0, 5.0])):
+        sched = jd.Schedule(t_k, v_k)
+        ts = np.concatenate([np.linspace(-1.0, 4.0, 101), t_k])
+        np.testing.assert_allclose(sched.sample(ts)[0], np.interp(ts, t_k, v_k), atol=1e-12)
 
 
 def test_drive_from_log_interpolates_and_rejects_nulls():
