@@ -18,6 +18,7 @@ JAX has not yet created its CPU backend; :func:`status` says whether it did.
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 KEY = "xla_cpu_small_while_loop_byte_threshold"
@@ -29,6 +30,8 @@ _state = {"applied": False, "reason": ""}
 
 
 def _backend_started() -> bool:
+    if "jax" not in sys.modules:  # JAX not imported: no backend (and no import of it here)
+        return False
     try:
         from jax._src import xla_bridge
 
