@@ -6,6 +6,8 @@ grid, not by the number of steps.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import math
 
 import diffrax
@@ -30,7 +32,10 @@ _MESSAGES = {
         "the semi-implicit Newton iteration did not converge in a step: reduce dt, raise "
         "max_iterations (SemiImplicit), or widen the friction regularisation v_reg"),
     "max_steps_reached": "the solver reached max_steps before t1: raise max_steps or dt",
-    "nonfinite": "the state became NaN/inf: check the parameters (masses, stiffnesses > 0)",
+    "nonfinite": ("the state became non-finite (NaN/inf) during the solve: a parameter, the "
+                  "drive or the initial state is not finite or not physical (masses, inertias, "
+                  "stiffnesses must be > 0), or the step diverged: check the inputs "
+                  "(jaxdrill.sanity checks them before a solve), then reduce dt"),
 }
 
 
@@ -93,7 +98,7 @@ class Result(eqx.Module):
 def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_every=0.1,
              ts=None, y0: State | None = None, hole_depth=None, wob0=0.0, solver=None,
              adjoint=None, throw: bool = True, max_steps: int | None = None,
-             progress: bool = False, control=None, channels=None) -> Result:
+             progress: bool = False, control=None, channels=None, check: bool = True) -> Result:
     """Simulate ``model`` under ``drive`` from t = 0 to ``t1`` [s].
 
     Starts from static equilibrium (:func:`jaxdrill.model.place`) unless ``y0`` is given (then
@@ -114,15 +119,45 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
     ``channels`` (names, default all) limits what is saved: less memory for long outputs, and
     with ``jax.jacfwd`` every saved value carries one tangent per parameter through the solve
     (a calibration that compares two channels saves only those).
+
+    Compilation: ``t1`` and ``dt`` reach diffrax as arrays, the output grid is padded to a few
+    sizes (at most 1/8 more; the padding is cut off), ``max_steps`` is rounded up to a power of
+    two, the channel
+    selection compares by value and the drive's labels are dropped, so runs that differ in
+    them (and in drive values or phase durations of the same number of phases) share one
+    compilation; with JAX's persistent cache (:mod:`jaxdrill.cache`) a later process reuses
+    it too. ``progress=True`` draws a progress bar between segments of the solve (no host
+    callback inside the compiled program, so it is cached as well; the segments take the same
+    steps, so the result is the one without the bar).
+
+    ``check`` (default True) runs :mod:`jaxdrill.sanity` on concrete inputs before the solve:
+    parameter values (a NaN or a negative mass is reported as such), a finite ``y0``, ``wob0``
+    within the string's weight, the size of the outputs, and the accuracy guard on ``dt`` (a
+    :class:`~jaxdrill.sanity.SanityWarning` with the step that would satisfy it).
     """
-    if not t1 > 0:
-        raise ValueError("t1 must be > 0 [s]")
-    if not dt > 0:
-        raise ValueError("dt must be > 0 [s]")
+    from . import sanity
+
+    concrete = not _traced((t1, dt, save_every))
+    if concrete:
+        for name, v in (("t1", t1), ("dt", dt), ("save_every", save_every)):
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0 and finite [s] (got {v!r})")
     if isinstance(drive, Drive):
         drive = drive.unlabelled()  # static labels would key a new compilation
+    eager = concrete and not _traced((model, drive, control, y0, hole_depth, wob0))
+    if check:
+        sanity.check_model(model)
+        if y0 is None:
+            sanity.check_start(model, hole_depth, wob0)
+        else:
+            sanity.check_state(y0)
     if y0 is None:
-        model, y0 = place(model, hole_depth, wob0)
+        if eager:
+            sanity.check_start(model, hole_depth, wob0, only_placement=True)
+            model, y0 = _place(model, None if hole_depth is None else jnp.asarray(
+                hole_depth, float), jnp.asarray(wob0, float))
+        else:
+            model, y0 = place(model, hole_depth, wob0)
     term, channels_fn, args = vector_field, surface_channels, (model, drive, control)
     if control is not None:
         from . import control as ctl
@@ -135,35 +170,224 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         y0 = ctl.wrap_initial_state(model, drive, control, y0)
         term, channels_fn = ctl.vector_field, ctl.controlled_channels
     if ts is None:
+        if not concrete:
+            raise ValueError("simulate: with a traced t1 or save_every pass ts (the output times)")
         n_out = int(math.floor(t1 / save_every + 1e-9)) + 1
-        ts = jnp.linspace(0.0, save_every * (n_out - 1), n_out)
-    ts = jnp.asarray(ts, dtype=float)
+        ts = np.linspace(0.0, save_every * (n_out - 1), n_out)
+    elif not _traced(ts):
+        ts = np.asarray(ts, dtype=float)
+        n_out = ts.size
+    else:
+        n_out = None
     if channels is not None:
         channels_fn = _select(channels_fn, channels, y0, args)
     solver = SemiImplicit() if solver is None else solver
-    if isinstance(solver, SemiImplicit):
+    fixed = isinstance(solver, SemiImplicit)
+    if fixed:
         controller = diffrax.ConstantStepSize()
     else:
         controller = diffrax.PIDController(rtol=1e-6, atol=1e-8)
     if max_steps is None:
-        max_steps = int(math.ceil(t1 / dt)) + 16 if isinstance(solver, SemiImplicit) else 10**6
-    kwargs = {}
-    if progress:
-        # about 100 updates in all, so logs in CI stay short
-        kwargs["progress_meter"] = diffrax.TqdmProgressMeter(
-            refresh_steps=max(1, int(t1 / dt) // 100))
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(term), solver, t0=0.0, t1=t1, dt0=dt, y0=y0,
-        args=args, saveat=diffrax.SaveAt(ts=ts, fn=channels_fn),
-        stepsize_controller=controller, max_steps=max_steps, throw=False,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-        **kwargs,
-    )
-    res = Result(ts=ts, channels=sol.ys, result=sol.result,
-                 stats={"num_steps": sol.stats["num_steps"]})
+        if fixed and not concrete:
+            raise ValueError("simulate: with a traced t1 or dt pass max_steps (an upper bound "
+                             "of t1 / dt)")
+        max_steps = _pow2(int(math.ceil(t1 / dt)) + 16) if fixed else 10**6
+    if check and concrete and n_out is not None:
+        sanity.check_run(model, t1, dt, n_out, n_per_element=_n_element_channels(
+            channels_fn, y0, args))
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    solve = _Solve(term, solver, controller, adjoint, channels_fn, args)
+    if eager and n_out is not None:
+        segments = _segments(float(t1), float(dt), ts, 50 if progress and fixed else 1)
+        ys, result, steps = solve.segmented(y0, segments, progress, max_steps)
+        res = Result(ts=jnp.asarray(ts), channels=ys, result=result,
+                     stats={"num_steps": steps})
+    else:
+        if progress:
+            # under tracing the bar comes from diffrax's host callback (not cacheable)
+            solve = _Solve(term, solver, controller, adjoint, channels_fn, args,
+                           diffrax.TqdmProgressMeter(refresh_steps=max(1, max_steps // 100)))
+        ts = jnp.asarray(ts, dtype=float)
+        sol = solve(y0, 0.0, t1, dt, ts, max_steps)
+        res = Result(ts=ts, channels=sol.ys, result=sol.result,
+                     stats={"num_steps": sol.stats["num_steps"]})
     if throw:
         res = _raise_if_failed(res)
     return res
+
+
+def _traced(x) -> bool:
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(x))
+
+
+def _bucket(n: int) -> int:
+    """``n`` rounded up to m 2^e with 8 <= m < 16 (at most 1/8 more): few distinct sizes, so
+    runs of similar length share one compilation."""
+    if n <= 16:
+        return 16
+    e = n.bit_length() - 4
+    m = -(-n // (1 << e))
+    return m << e
+
+
+def _pow2(n: int) -> int:
+    """``n`` rounded up to a power of two: ``max_steps`` only bounds the step loop (and sets
+    log2(max_steps) checkpoints in reverse mode), so a coarse rounding costs nothing."""
+    return 1 << max(4, (n - 1).bit_length())
+
+
+@eqx.filter_jit
+def _place(model, hole_depth, wob0):
+    """:func:`jaxdrill.model.place` compiled as one program (one cache entry instead of dozens of
+    small eager ones)."""
+    with _checked_on_host():
+        return place(model, hole_depth, wob0)
+
+
+def _n_element_channels(channels_fn, y0, args) -> int:
+    """Number of per-element channels ``channels_fn`` saves (for the size estimate)."""
+    shapes = jax.eval_shape(channels_fn, 0.0, y0, args)
+    return sum(1 for s in shapes.values() if len(s.shape) >= 1)
+
+
+class _Solve(eqx.Module):
+    """One ``diffeqsolve`` of the model, and the same solve in step-aligned segments."""
+
+    term: object = eqx.field(static=True)
+    solver: object
+    controller: object
+    adjoint: object
+    channels_fn: object = eqx.field(static=True)
+    args: tuple
+    meter: object = None
+
+    def __call__(self, y0, t0, t1, dt, ts, max_steps, final_state=False):
+        fn = self.channels_fn
+        if final_state:
+            saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=fn),
+                                          diffrax.SubSaveAt(t1=True)])
+        else:
+            saveat = diffrax.SaveAt(ts=ts, fn=fn)
+        kw = {} if self.meter is None else {"progress_meter": self.meter}
+        return diffrax.diffeqsolve(
+            diffrax.ODETerm(self.term), self.solver, t0=jnp.asarray(t0, float),
+            t1=jnp.asarray(t1, float), dt0=jnp.asarray(dt, float), y0=y0, args=self.args,
+            saveat=saveat, stepsize_controller=self.controller, max_steps=max_steps,
+            throw=False, adjoint=self.adjoint, **kw)
+
+    def segmented(self, y0, segments, progress, max_steps):
+        """Solve segment by segment (``segments``: (t0, t1, ts padded, n valid)); returns the
+        outputs (host arrays cut to the valid samples, on the device), the result code and the
+        total step count. After a failure the remaining outputs are inf, as diffrax fills
+        them."""
+        if len(segments) == 1:
+            t0, t1, h, ts, n = segments[0]
+            with _checked_on_host():
+                sol = self(y0, t0, t1, h, jnp.asarray(ts), max_steps)
+            ys = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[:n]), sol.ys)
+            return ys, sol.result, sol.stats["num_steps"]
+        from ._progress import Bar, Spinner
+
+        seg_steps = _pow2(max(int(math.ceil((b - a) / h)) for a, b, h, _, _ in segments) + 16)
+        seg_steps = min(seg_steps, max_steps)
+        parts, steps, result, y = [], 0, diffrax.RESULTS.successful, y0
+        spinner = Spinner("jaxdrill: compiling…") if progress else None
+        bar = None
+        try:
+            for i, (a, b, h, ts, n) in enumerate(segments):
+                with _checked_on_host():
+                    sol = self(y, a, b, h, jnp.asarray(ts), seg_steps, final_state=True)
+                out, final = sol.ys
+                parts.append(jax.tree.map(lambda x: np.asarray(x)[:n], out))
+                steps += int(sol.stats["num_steps"])
+                if spinner is not None:
+                    spinner.close()
+                    spinner = None
+                    bar = Bar(segments[-1][1], desc="jaxdrill: simulating", unit="s")
+                if bar is not None:
+                    bar.to(b)
+                if not bool(sol.result == diffrax.RESULTS.successful):
+                    result = sol.result
+                    rest = sum(s[4] for s in segments[i + 1:])
+                    if rest:
+                        parts.append(jax.tree.map(
+                            lambda x: np.full((rest,) + x.shape[1:], np.inf), parts[-1]))
+                    break
+                y = jax.tree.map(lambda x: x[0], final)
+        finally:
+            if spinner is not None:
+                spinner.close()
+            if bar is not None:
+                bar.close()
+        ys = jax.tree.map(lambda *xs: jnp.asarray(np.concatenate(xs)), *parts)
+        return ys, result, jnp.asarray(steps)
+
+
+def _segments(t1: float, dt: float, ts: np.ndarray, k: int):
+    """Cut [0, t1] into ``k`` pieces at step boundaries of the fixed-step solve, and the output
+    times into the piece whose steps hold them; each piece's times are padded (with its end) to
+    one size, so every piece runs the same compiled program. Returns (t0, t1, step, ts, n
+    valid) per piece.
+
+    diffrax's constant step takes N = ceil(t1 / dt) steps at t_i = t1 i / N; the pieces start
+    and end at those t_i (the same float operations) with N_k steps of (b − a) / N_k each, so
+    they take the steps of one whole solve (step times equal to rounding)."""
+    n_steps = int(math.ceil(t1 / np.nextafter(dt, np.inf)))
+    k = max(1, min(k, n_steps // 4))
+    if k == 1:
+        n = ts.size
+        return [(0.0, t1, dt, np.concatenate([ts, np.full(_bucket(n) - n, ts[-1])]), n)]
+    idx = sorted({0, n_steps} | {int(round(i * n_steps / k)) for i in range(1, k)})
+    bounds = [t1 * (float(i) / float(n_steps)) for i in idx]
+    bounds[-1] = t1
+    pieces = []
+    for i in range(len(idx) - 1):
+        a, b = bounds[i], bounds[i + 1]
+        sel = (ts <= b) & ((ts > a) if i > 0 else (ts >= a))
+        pieces.append((a, b, (b - a) / (idx[i + 1] - idx[i]), ts[sel]))
+    size = _bucket(max(p[3].size for p in pieces) or 1)
+    return [(a, b, h, np.concatenate([x, np.full(size - x.size, b)]), x.size)
+            for a, b, h, x in pieces]
+
+
+@contextlib.contextmanager
+def _checked_on_host():
+    """Trace the solve with equinox's runtime checks turned into NaNs instead of host callbacks.
+
+    diffrax checks its arguments inside the compiled program (t0 <= t1, ts increasing and
+    within [t0, t1]) with ``eqx.error_if``, which compiles to a host callback; JAX never writes
+    a program with host callbacks to its persistent cache. :func:`simulate` checks those
+    arguments on the host before an eager solve, so while it traces one it sets equinox's
+    ``EQX_ON_ERROR`` mode to "nan" (a failed check makes the state NaN: the run then ends with
+    the non-finite result code and its message, never silently). Other code in the process
+    keeps its own mode; a missing private attribute (a newer equinox) leaves it unchanged."""
+    try:
+        from equinox import _errors
+    except ImportError:  # pragma: no cover
+        yield
+        return
+    old = getattr(_errors, "EQX_ON_ERROR", None)
+    if old != "raise":
+        yield
+        return
+    _errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        _errors.EQX_ON_ERROR = old
+
+
+@dataclasses.dataclass(frozen=True)
+class _Selected:
+    """``base`` restricted to ``names``. Compared by value, so a repeated selection hits
+    diffrax's compilation cache (a new closure per call would not)."""
+
+    base: object
+    names: tuple
+
+    def __call__(self, t, y, args):
+        out = self.base(t, y, args)
+        return {n: out[n] for n in self.names}
 
 
 def _select(channels_fn, names, y0, args):
@@ -175,19 +399,20 @@ def _select(channels_fn, names, y0, args):
     if unknown or not names:
         raise ValueError(f"simulate: channels {unknown or names!r} unknown or empty; "
                          f"available: {', '.join(sorted(known))}")
-
-    def fn(t, y, a):
-        out = channels_fn(t, y, a)
-        return {n: out[n] for n in names}
-
-    return fn
+    return _Selected(channels_fn, names)
 
 
 def _raise_if_failed(res: Result) -> Result:
     if isinstance(res.result._value, jax.core.Tracer):
-        # under jit: diffrax-style runtime error with the reason
-        msg = "jaxdrill.simulate failed: " + _MESSAGES["nonlinear_max_steps_reached"]
-        ch = eqx.error_if(res.channels, res.result != diffrax.RESULTS.successful, msg)
+        # under jit: diffrax-style runtime error with the reason of this result code
+        names = list(_MESSAGES)
+        code = res.result._value
+        index = jnp.zeros((), jnp.int32)
+        for i, name in enumerate(names):
+            index = jnp.where(code == getattr(diffrax.RESULTS, name)._value, i, index)
+        msgs = ["jaxdrill.simulate failed: " + _MESSAGES[n] for n in names]
+        ch = eqx.branched_error_if(res.channels, res.result != diffrax.RESULTS.successful,
+                                   index, msgs)
         return eqx.tree_at(lambda r: r.channels, res, ch)
     if not bool(jnp.all(res.ok)):
         raise SolveError(f"jaxdrill.simulate failed: {res.message}")

@@ -454,8 +454,11 @@ class SemiImplicit(diffrax.AbstractSolver):
         model, drive, control = _unpack(args)
         y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
                                      self.atol, control=control)
-        result = diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
-                                       diffrax.RESULTS.nonlinear_max_steps_reached)
+        # a non-finite new state (err = inf) is its own result, not a Newton failure
+        result = diffrax.RESULTS.where(
+            jnp.isfinite(err), diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
+                                                     diffrax.RESULTS.nonlinear_max_steps_reached),
+            diffrax.RESULTS.nonfinite)
         return y1, None, dict(y0=y0, y1=y1), None, result
 
     def func(self, terms, t0, y0, args):
