@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import bit as bitlaw
+from . import sanity
 from .contact import geometry, in_casing, table_tangent
 from .materials import DEFAULT_MUD_DENSITY, G0, RHO_STEEL, buoyancy_factor
 from .motor import MotorParams, MotorSpec
@@ -267,6 +268,8 @@ def build_model(string: DrillString, well: Well, *, ccs=20e6, formation=None, k_
     ``rayleigh_beta`` [s] gives structural damping c = β k of every spring.
     ``v_reg`` [m/s] and ``omega_width`` [rad/s] are the friction and bit regularisation widths.
     """
+    sanity.check_build(string, well, element_length, bit_depth, surface_cells, friction=dict(
+        mu_s_cased=mu_s_cased, mu_k_cased=mu_k_cased, mu_s_open=mu_s_open, mu_k_open=mu_k_open))
     el = string.elements(element_length)
     n = el.n
     L_string = string.length

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import config, units
+from . import config, sanity, units
 from .bit import Formation
 from .config import ConfigError, Field
 from .drive import OPERATIONS, Drive, Phase, from_log, from_phases
@@ -303,10 +303,20 @@ def _build_model(*a, **kw):
     """:func:`build_model`; a parameter out of range comes back with its scenario field."""
     try:
         return build_model(*a, **kw)
+    except sanity.SanityError as e:  # its message starts with the scenario field
+        raise ScenarioError(str(e)) from None
     except ModelValueError as e:
         raise ScenarioError(f"{_MODEL_FIELDS.get(e.field, 'string')}: {e}") from None
     except ValueError as e:
         raise ScenarioError(f"model: {e}") from None
+
+
+def _sane(check, *a, **kw):
+    """A :mod:`jaxdrill.sanity` check; its error comes back as a :class:`ScenarioError`."""
+    try:
+        return check(*a, **kw)
+    except sanity.SanityError as e:
+        raise ScenarioError(str(e)) from None
 
 
 def _reraise(path, fn, *a, **kw):
@@ -361,6 +371,7 @@ def _survey(tbl: dict, base: Path) -> Survey:
             if bh[k] is None:
                 raise ScenarioError(f"{path}.build_hold.{k}: missing; give e.g. "
                                     f"{field_keys(_field('well.survey.build_hold', k))[0]}")
+        _sane(sanity.check_build_hold, bh["kop"], bh["td"])
         return _reraise(path + ".build_hold", build_hold_survey, bh["kop"], bh["build_rate"],
                         bh["hold_inc"], bh["td"], azimuth=bh["azi"], step=bh["step"])
     if p["file"] is not None:
@@ -457,6 +468,7 @@ def _phases(lst, path="phase") -> tuple[Phase, ...]:
         out.append(_reraise(where, Phase, p["operation"], p["duration"], v, p["rotary_speed"],
                             p["ramp"], p["rocking_amplitude"], p["rocking_period"], p["name"],
                             flow=p["flow"], flow_ramp=p["flow_ramp"]))
+    _sane(sanity.check_phases, out, path)
     return tuple(out)
 
 
@@ -704,6 +716,7 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
     opts = RunOptions(duration=run["duration"] or default_t, dt=run["dt"],
                       save_every=run["save_every"], hole_depth=run["hole_depth"],
                       wob0=run["wob0"], element_length=run["element_length"])
+    _sane(sanity.check_scenario, model, opts, well)
     if opts.dt > opts.save_every:
         raise ScenarioError(f"run.dt: the step ({opts.dt} s) must not exceed save_every "
                             f"({opts.save_every} s)")
