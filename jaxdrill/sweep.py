@@ -3,11 +3,16 @@
 ``fn`` maps one row of inputs (a dict of scalars: any model parameter or drive setting the
 caller wires in) to a dict of metric scalars. Rows are cut into chunks of ``chunk_size``; each
 chunk is one ``jit(vmap(fn))`` call (the last chunk is padded, so there is one compilation), so
-memory is bounded by the chunk. With ``out_path`` every finished chunk is written as its own
-file (``chunk_00000.csv``, or ``.parquet`` when pyarrow is importable) next to a
-``manifest.json`` that fingerprints the design; a restart with the same design skips the chunks
-on disk and computes only the rest. Files are written to a temporary name and renamed, so a
-killed run never leaves a half chunk that counts as done.
+memory is bounded by the chunk. A row that fails is recorded in the table (``ok`` False, the
+reason in ``error``), whatever ``throw`` its simulation used, and never loses its chunk. With
+``out_path`` every finished chunk is written as its own file (``chunk_00000.csv``, or
+``.parquet`` when pyarrow is importable) next to a ``manifest.json`` that fingerprints the
+design, the chunk size, the scenario function and the library versions; a restart with the
+same fingerprint skips the chunks on disk (failed rows included) and computes only the rest, a
+different one is refused with what changed (or, with ``fresh=True``, starts over). Files are
+written to a temporary name and renamed, so a killed run never leaves a half chunk that counts
+as done. ``jaxdrill sweep`` (:mod:`jaxdrill.scenario_sweep`) runs scenario files through the
+same chunk loop (:func:`run_design`).
 
 Scale-out: ``executor`` may be a ``dask.distributed.Client`` (``Client(LocalCluster(...))`` or
 ``Client("tcp://scheduler:8786")``): chunk jobs are submitted with ``executor.submit`` and the
@@ -28,7 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-__all__ = ["sweep", "grid_design", "random_design", "heatmap"]
+__all__ = ["sweep", "grid_design", "random_design", "heatmap", "run_design", "run_chunk",
+           "fingerprint_parts"]
 
 _COMPILED: dict = {}  # token -> jitted vmapped fn (per process: reused by dask workers too)
 
@@ -57,11 +63,58 @@ def random_design(bounds: Mapping[str, tuple], n: int, seed: int = 0, log=()) ->
     return pd.DataFrame(cols)
 
 
-def _fingerprint(design: pd.DataFrame, chunk_size: int) -> str:
+def _sha(*parts) -> str:
     h = hashlib.sha256()
-    h.update(json.dumps([list(design.columns), int(chunk_size), len(design)]).encode())
-    h.update(np.ascontiguousarray(design.to_numpy(dtype=float)).tobytes())
+    for p in parts:
+        h.update(p if isinstance(p, bytes) else json.dumps(p, sort_keys=True, default=str)
+                 .encode())
     return h.hexdigest()
+
+
+def _design_sha(design: pd.DataFrame) -> str:
+    return _sha([list(design.columns), len(design)],
+                np.ascontiguousarray(design.to_numpy(dtype=float)).tobytes())
+
+
+def _fn_sha(fn) -> str:
+    """What identifies the scenario function between runs: its pickle (by value for functions
+    of ``__main__`` and closures) and its source text where Python has it (so an edit of the
+    function's body changes it; functions it calls are not followed)."""
+    import inspect
+
+    parts = [getattr(fn, "__module__", ""), getattr(fn, "__qualname__", type(fn).__name__)]
+    try:
+        parts.append(inspect.getsource(fn))
+    except (OSError, TypeError):
+        pass
+    try:
+        import cloudpickle
+
+        parts.append(cloudpickle.dumps(fn))
+    except Exception:
+        parts.append(repr(fn))
+    return _sha(*parts)
+
+
+def _versions() -> dict:
+    import diffrax
+    import equinox
+
+    from . import __version__
+
+    return {"jaxdrill": __version__, "jax": jax.__version__, "diffrax": diffrax.__version__,
+            "equinox": equinox.__version__}
+
+
+def fingerprint_parts(design: pd.DataFrame, chunk_size: int, function: str,
+                      extra=None) -> dict:
+    """The parts of a sweep's fingerprint (manifest.json): design, chunk size, the scenario or
+    metric function (a hash), library versions and ``extra`` (e.g. the scenario file's hash)."""
+    parts = {"design": _design_sha(design), "chunk_size": int(chunk_size),
+             "function": function, "versions": _versions()}
+    if extra is not None:
+        parts["scenario"] = extra
+    return parts
 
 
 def _token(fn) -> str:
@@ -84,22 +137,75 @@ def _batched(fn, token):
             return tuple(jnp.asarray(v, dtype=float) for v in out.values())
 
         jf = jax.jit(jax.vmap(one))
+        js = jax.jit(one)
 
-        def f(inputs):
-            vals = jf(inputs)
+        def f(inputs, single=False):
+            vals = (js if single else jf)(inputs)
             return dict(zip(keys, vals))
 
+        def names(inputs):
+            jax.eval_shape(one, {k: v[0] for k, v in inputs.items()})
+            return list(keys)
+
+        f.names = names
         _COMPILED[token] = f
     return f
 
 
+def _error_line(e: BaseException) -> str:
+    from ._messages import describe_error
+
+    return describe_error(e)
+
+
+def _flag_nonfinite(df: pd.DataFrame, metrics: list) -> None:
+    """Rows without one finite metric are failed solves (a run with ``throw=False`` that did
+    not return ``ok``): flag them."""
+    if not metrics:
+        return
+    vals = df[metrics].to_numpy(dtype=float)
+    bad = ~np.any(np.isfinite(vals), axis=1) & df["ok"].to_numpy(bool)
+    df.loc[bad, "ok"] = False
+    df.loc[bad, "error"] = ("no finite metric: the scenario's solve failed (return the "
+                            "result's ok as metric 'ok' to record why)")
+
+
 def run_chunk(fn, token, inputs: dict, n_valid: int) -> pd.DataFrame:
-    """The chunk job (runs on a worker under dask): inputs {name: (chunk_size,) array}."""
-    out = _batched(fn, token)({k: jnp.asarray(v) for k, v in inputs.items()})
-    out = {k: jax.device_get(v) for k, v in out.items()}  # keeps fn's key order
+    """The chunk job (runs on a worker under dask): inputs {name: (chunk_size,) array}.
+
+    One ``jit(vmap(fn))`` call; if it raises (a failed solve under ``throw=True``, a NaN
+    input), the rows are evaluated one by one and each failing row is recorded with its error
+    (``ok`` False, ``error`` the message) instead of losing the chunk. A metric named ``ok``
+    (1/0, e.g. ``res.ok``) marks a row failed as well."""
+    f = _batched(fn, token)
+    arrays = {k: jnp.asarray(v) for k, v in inputs.items()}
     df = pd.DataFrame({k: np.asarray(v)[:n_valid] for k, v in inputs.items()})
-    for k, v in out.items():
-        df[k] = np.asarray(v)[:n_valid]
+    ok = np.ones(n_valid, bool)
+    errors = [""] * n_valid
+    try:
+        out = {k: np.asarray(jax.device_get(v))[:n_valid] for k, v in f(arrays).items()}
+    except Exception:
+        names = f.names(arrays)
+        out = {k: np.full(n_valid, np.nan) for k in names}
+        for i in range(n_valid):
+            row = {k: v[i] for k, v in arrays.items()}
+            try:
+                vals = f(row, single=True)
+                for k, v in vals.items():
+                    out[k][i] = float(np.asarray(v))
+            except Exception as e:
+                ok[i], errors[i] = False, _error_line(e)
+    metrics = [k for k in out if k != "ok"]
+    for k in metrics:
+        df[k] = out[k]
+    if "ok" in out:
+        fn_ok = np.asarray(out["ok"], float) > 0.5
+        errors = [e or ("" if g else "the scenario function returned ok = 0 (a failed solve)")
+                  for e, g in zip(errors, fn_ok)]
+        ok &= fn_ok
+    df["ok"] = ok
+    df["error"] = errors
+    _flag_nonfinite(df, metrics)
     return df
 
 
@@ -135,7 +241,7 @@ def _has_parquet():
 
 
 def _write(df: pd.DataFrame, path: str):
-    tmp = path + ".tmp"
+    tmp = f"{path}.tmp-{os.getpid()}"
     if path.endswith(".parquet"):
         df.to_parquet(tmp, index=False)
     else:
@@ -144,62 +250,98 @@ def _write(df: pd.DataFrame, path: str):
 
 
 def _read(path: str) -> pd.DataFrame:
-    return pd.read_parquet(path) if path.endswith(".parquet") else pd.read_csv(path)
+    df = pd.read_parquet(path) if path.endswith(".parquet") else pd.read_csv(
+        path, keep_default_na=False, na_values=["", "nan", "NaN", "-nan", "inf", "-inf"])
+    for col in ("error", "warning"):
+        if col in df:
+            df[col] = ["" if isinstance(x, float) and np.isnan(x) else str(x) for x in df[col]]
+    if "ok" in df:
+        df["ok"] = df["ok"].astype(str).str.lower().isin(("true", "1", "1.0"))
+    return df
 
 
-def sweep(fn: Callable[[dict], dict], design, chunk_size: int = 256, out_path=None,
-          progress: bool = True, executor=None, fmt: str | None = None) -> pd.DataFrame:
-    """Evaluate ``fn`` on every row of ``design`` (DataFrame or dict of 1-D arrays).
+_OWN = ("manifest.json", "design.csv", "design.parquet")
 
-    Returns a tidy DataFrame, one row per scenario: column ``scenario`` (row number), the
-    inputs, then the metrics. With ``out_path`` (a folder) the sweep is resumable (see module
-    docstring); a folder that holds a different design raises ``ValueError``. ``fmt`` is
-    ``"csv"`` or ``"parquet"`` (default: parquet when pyarrow is importable, else CSV).
-    ``df.attrs["computed_chunks"]`` / ``["skipped_chunks"]`` list what this call did.
-    """
-    design = pd.DataFrame(design).reset_index(drop=True).astype(float)
-    if len(design) == 0:
-        raise ValueError("design has no rows")
-    if chunk_size < 1:
-        raise ValueError("chunk_size must be >= 1")
+
+def _is_own(name: str) -> bool:
+    return name in _OWN or (name.startswith("chunk_") and (
+        name.endswith((".csv", ".parquet")) or ".tmp" in name))
+
+
+def _changed(old: dict, new: dict) -> str:
+    """Which parts of a fingerprint differ, in words."""
+    words = {"design": "the design (fields, values or row count)", "chunk_size":
+             "the chunk size", "function": "the scenario / metric function",
+             "versions": "the library versions", "scenario": "the scenario"}
+    if "parts" not in old:
+        return "it was written by an earlier jaxdrill without a full fingerprint"
+    diff = [words.get(k, k) for k in sorted(set(old["parts"]) | set(new))
+            if old["parts"].get(k) != new.get(k)]
+    if "the library versions" in diff:
+        o, n = old["parts"].get("versions", {}), new.get("versions", {})
+        diff[diff.index("the library versions")] = "the library versions (" + ", ".join(
+            f"{k} {o.get(k)} -> {n.get(k)}" for k in sorted(set(o) | set(n))
+            if o.get(k) != n.get(k)) + ")"
+    return ", ".join(diff) or "its manifest"
+
+
+def prepare_sweep_folder(out_path, parts: dict, design: pd.DataFrame, chunk_size: int,
+                         fmt: str, fresh: bool) -> tuple[str, set]:
+    """Create or reopen a sweep folder: its manifest must carry the same fingerprint
+    (:func:`fingerprint_parts`), else ``ValueError`` naming what changed (``fresh``: the
+    folder's chunks are deleted and the sweep starts over). Returns (format, done chunks)."""
+    from ._outputs import prepare_folder
+
+    out = str(prepare_folder(out_path, "out_path"))
+    n = len(design)
+    fp = _sha(parts)
+    man_path = os.path.join(out, "manifest.json")
+    if os.path.exists(man_path):
+        try:
+            with open(man_path) as f:
+                man = json.load(f)
+        except (OSError, ValueError):
+            man = {"fingerprint": None}
+        if man.get("fingerprint") != fp:
+            if not fresh:
+                raise ValueError(f"{out} holds a different sweep ({_changed(man, parts)} "
+                                 "changed); use another folder, delete this one, or start "
+                                 "over in it with fresh=True (jaxdrill sweep --fresh)")
+            for name in os.listdir(out):
+                if _is_own(name):
+                    os.remove(os.path.join(out, name))
+        else:
+            fmt = man["format"]
+    if not os.path.exists(man_path):
+        _write(design, os.path.join(out, "design." + fmt))
+        _write_json(man_path, {"fingerprint": fp, "parts": parts, "n_rows": n,
+                               "chunk_size": chunk_size, "n_chunks": -(-n // chunk_size),
+                               "columns": list(design.columns), "format": fmt})
+    n_chunks = -(-n // chunk_size)
+    done = {i for i in range(n_chunks)
+            if os.path.exists(os.path.join(out, f"chunk_{i:05d}.{fmt}"))}
+    return fmt, done
+
+
+def run_design(design: pd.DataFrame, submit, chunk_size: int, out_path=None, parts=None,
+               progress: bool = True, executor=None, fmt: str | None = None,
+               fresh: bool = False, desc: str = "sweep") -> pd.DataFrame:
+    """The chunk loop shared by :func:`sweep` and ``jaxdrill sweep``: ``submit(executor,
+    inputs, n_valid)`` returns a future of one chunk's table. Chunks on disk in ``out_path``
+    (same fingerprint ``parts``) are read, not recomputed."""
     n = len(design)
     chunk_size = min(int(chunk_size), n)
     n_chunks = -(-n // chunk_size)
     fmt = fmt or ("parquet" if _has_parquet() else "csv")
     if fmt == "parquet" and not _has_parquet():
         raise ValueError("fmt='parquet' needs pyarrow; use fmt='csv'")
-
     paths = [None] * n_chunks
     done = set()
     if out_path is not None:
+        fmt, done = prepare_sweep_folder(out_path, parts, design, chunk_size, fmt, fresh)
         out_path = os.fspath(out_path)
-        os.makedirs(out_path, exist_ok=True)
-        fp = _fingerprint(design, chunk_size)
-        man_path = os.path.join(out_path, "manifest.json")
-        if os.path.exists(man_path):
-            with open(man_path) as f:
-                man = json.load(f)
-            if man["fingerprint"] != fp:
-                raise ValueError(f"{out_path} holds a different sweep (design or chunk_size "
-                                 "changed): use a new out_path or delete the folder")
-            fmt = man["format"]
-        else:
-            man = {"fingerprint": fp, "n_rows": n, "chunk_size": chunk_size,
-                   "n_chunks": n_chunks, "columns": list(design.columns), "format": fmt}
-            _write_json(man_path, man)
-            _write(design, os.path.join(out_path, "design." + fmt))
         paths = [os.path.join(out_path, f"chunk_{i:05d}.{fmt}") for i in range(n_chunks)]
-        done = {i for i, p in enumerate(paths) if os.path.exists(p)}
-
-    token = _token(fn)
     ex = _InProcess() if executor is None else executor
-    if executor is not None:
-        try:  # ship the function once to every worker (dask)
-            fn_ref = executor.scatter(fn, broadcast=True, hash=False)
-        except Exception:
-            fn_ref = fn
-    else:
-        fn_ref = fn
     data = design.to_numpy(dtype=float)
     futures = {}
     for i in range(n_chunks):
@@ -209,32 +351,83 @@ def sweep(fn: Callable[[dict], dict], design, chunk_size: int = 256, out_path=No
         idx = np.arange(lo, lo + chunk_size).clip(max=hi - 1)  # pad with the last row
         inputs = {"scenario": idx.astype(float)}
         inputs.update({c: data[idx, j] for j, c in enumerate(design.columns)})
-        futures[i] = ex.submit(run_chunk, fn_ref, token, inputs, hi - lo)
+        futures[i] = submit(ex, inputs, hi - lo)
 
-    bar = None
+    bar = spinner = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=n, initial=sum(min(chunk_size, n - i * chunk_size) for i in done),
-                   unit="scenario", desc="sweep")
+                   unit="scenario", desc=desc)
+        if executor is None and futures:
+            from ._progress import Spinner
+
+            spinner = Spinner(f"{desc}: compiling…")
     results = {}
-    for i, fut in _in_completion_order(futures, executor):
-        df = fut.result()
-        df["scenario"] = df["scenario"].astype(int)
-        if paths[i] is not None:
-            _write(df, paths[i])
-        results[i] = df
+    try:
+        for i, fut in _in_completion_order(futures, executor):
+            df = fut.result()
+            if spinner is not None:
+                spinner.close()
+                spinner = None
+            df["scenario"] = df["scenario"].astype(int)
+            if paths[i] is not None:
+                _write(df, paths[i])
+            results[i] = df
+            if bar is not None:
+                bar.update(len(df))
+    finally:
+        if spinner is not None:
+            spinner.close()
         if bar is not None:
-            bar.update(len(df))
-    if bar is not None:
-        bar.close()
+            bar.close()
     for i in sorted(done):
         results[i] = _read(paths[i])
     out = pd.concat([results[i] for i in range(n_chunks)], ignore_index=True)
     out["scenario"] = out["scenario"].astype(int)
     out.attrs["computed_chunks"] = sorted(futures)
     out.attrs["skipped_chunks"] = sorted(done)
+    out.attrs["failed_rows"] = int((~out["ok"].astype(bool)).sum()) if "ok" in out else 0
     return out
+
+
+def sweep(fn: Callable[[dict], dict], design, chunk_size: int = 256, out_path=None,
+          progress: bool = True, executor=None, fmt: str | None = None,
+          fresh: bool = False) -> pd.DataFrame:
+    """Evaluate ``fn`` on every row of ``design`` (DataFrame or dict of 1-D arrays).
+
+    Returns a tidy DataFrame, one row per scenario: column ``scenario`` (row number), the
+    inputs, the metrics, ``ok`` and ``error``. A row whose evaluation fails (a solve that fails
+    under ``throw=True``, a NaN input) is recorded with ``ok`` False and the reason in
+    ``error``; the rest of its chunk is kept (:func:`run_chunk`). With ``out_path`` (a folder)
+    the sweep is resumable (see module docstring); the folder's ``manifest.json`` fingerprints
+    the design, the chunk size, ``fn`` (its pickle and source) and the library versions, and a
+    folder holding a different sweep raises ``ValueError`` naming what changed (``fresh=True``
+    deletes its chunks and starts over). ``fmt`` is ``"csv"`` or ``"parquet"`` (default:
+    parquet when pyarrow is importable, else CSV). ``df.attrs["computed_chunks"]`` /
+    ``["skipped_chunks"]`` list what this call did, ``["failed_rows"]`` counts failed rows.
+    """
+    design = pd.DataFrame(design).reset_index(drop=True).astype(float)
+    if len(design) == 0:
+        raise ValueError("design has no rows")
+    if chunk_size < 1:
+        raise ValueError("chunk_size must be >= 1")
+    token = _token(fn)
+    parts = None
+    if out_path is not None:
+        parts = fingerprint_parts(design, min(int(chunk_size), len(design)), _fn_sha(fn))
+    fn_ref = fn
+    if executor is not None:
+        try:  # ship the function once to every worker (dask)
+            fn_ref = executor.scatter(fn, broadcast=True, hash=False)
+        except Exception:
+            fn_ref = fn
+
+    def submit(ex, inputs, n_valid):
+        return ex.submit(run_chunk, fn_ref, token, inputs, n_valid)
+
+    return run_design(design, submit, chunk_size, out_path, parts, progress, executor, fmt,
+                      fresh)
 
 
 def _in_completion_order(futures: dict, executor):
@@ -252,7 +445,7 @@ def _in_completion_order(futures: dict, executor):
 
 
 def _write_json(path, obj):
-    tmp = path + ".tmp"
+    tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w") as f:
         json.dump(obj, f, indent=1)
     os.replace(tmp, path)
