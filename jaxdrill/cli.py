@@ -15,19 +15,30 @@ the library: the CLI may dispatch to ``calibration`` lazily, never the reverse).
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import importlib
 import importlib.util
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from ._messages import _first_meaningful, describe_error
 
-__all__ = ["main", "build_parser", "summarise", "motor_summary", "summarise_twodof"]
+__all__ = ["main", "build_parser", "summarise", "motor_summary", "summarise_twodof",
+           "describe_error"]
 
 _RPM = 60.0 / (2.0 * math.pi)
+
+
+def _add_limits(p):
+    p.add_argument("--max-elements", type=int, default=None,
+                   help="refuse models with more lumped elements (default 5000, "
+                   "jaxdrill.sanity.LIMITS)")
+    p.add_argument("--force", action="store_true",
+                   help="run models above the size limits (memory and run time are estimated "
+                   "and printed first)")
 
 
 def _add_simulate(sub):
@@ -44,7 +55,31 @@ def _add_simulate(sub):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="result table format (parquet needs pyarrow installed)")
+    _add_limits(p)
     p.set_defaults(_handler=_simulate)
+
+
+def _add_sweep(sub):
+    p = sub.add_parser("sweep", help="run a scenario over a grid or Latin hypercube of its "
+                       "fields: a table of metrics and heat maps",
+                       description="Sweep a scenario (see datasets/scenarios/README.md, "
+                       "'Sweep files'): chunked, resumable, one row per scenario.")
+    p.add_argument("sweep", help="sweep TOML file ([sweep] and [[sweep.field]] tables)")
+    p.add_argument("--out", required=True, help="output folder (created if missing; a rerun "
+                   "into it resumes the same sweep)")
+    p.add_argument("--fresh", action="store_true", help="start over when the folder holds a "
+                   "different sweep (its chunks are deleted)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run the chunks on a Dask cluster "
+                   "(scheduler address, e.g. tcp://host:8786)")
+    p.add_argument("--chunk-size", type=int, default=None, help="scenarios per compiled batch; "
+                   "overrides [sweep].chunk_size")
+    p.add_argument("--no-plots", action="store_true", help="skip the heat maps")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--format", choices=("csv", "parquet"), default=None,
+                   help="table format (default: parquet when pyarrow is installed, else csv)")
+    _add_limits(p)
+    p.set_defaults(_handler=lambda args: importlib.import_module(
+        "jaxdrill.scenario_sweep").run_cli(args))
 
 
 def _add_calibration_command(sub, module_name):
@@ -64,10 +99,6 @@ def _add_calibration_command(sub, module_name):
     p.set_defaults(_handler=lambda args: 0 if mod.run(args) is not None else 1)
 
 
-def _add_tnd(sub):
-    _add_calibration_command(sub, "cli_tnd")
-
-
 def _add_hydraulics(sub):
     """``jaxdrill hydraulics SCENARIO.toml --out DIR`` (:mod:`jaxdrill.hydraulics_report`, imported
     when the command runs)."""
@@ -84,21 +115,85 @@ def _add_hydraulics(sub):
         "jaxdrill.hydraulics_report").run(args))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .seed_import import add_parser as _add_import_seed
+def _add_cache(sub):
+    p = sub.add_parser("cache", help="the persistent compilation cache: where it is, its size; "
+                       "--clear empties it",
+                       description="JAX's persistent compilation cache as jaxdrill sets it up "
+                       "(jaxdrill/cache.py; JAXDRILL_CACHE=0 turns it off, JAXDRILL_CACHE_DIR "
+                       "moves it).")
+    p.add_argument("--clear", action="store_true", help="delete the cached executables")
+    p.set_defaults(_handler=_cache)
 
+
+def _add_import_seed(sub):
+    from .seed_import import add_parser
+
+    add_parser(sub)
+
+
+# command -> (one-line help for `jaxdrill --help`, registration); only the command being run
+# is registered in full, so `jaxdrill --help` imports neither JAX nor numpy nor calibration/
+_COMMANDS = {
+    "simulate": ("simulate a TOML scenario and write the result table, a summary and plots",
+                 _add_simulate),
+    "sweep": ("run a scenario over a grid or Latin hypercube of its fields: a table of metrics "
+              "and heat maps", _add_sweep),
+    "hydraulics": ("standpipe pressure, ECD, surge / swab and fluid drag of a scenario with a "
+                   "[hydraulics] section", _add_hydraulics),
+    "import-seed": ("convert the seed simulator's input workbook (xlsx) into a jaxdrill "
+                    "scenario", _add_import_seed),
+    "tnd": ("steady torque and drag: friction-factor calibration (calibrate) and T&D plans "
+            "(plan)", lambda sub: _add_calibration_command(sub, "cli_tnd")),
+    "calibrate": ("dynamic calibration to a time log (TOML)",
+                  lambda sub: _add_calibration_command(sub, "cli_calibrate")),
+    "cache": ("the persistent compilation cache: where it is, its size; --clear empties it",
+              _add_cache),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``jaxdrill`` parser. ``command`` (the one about to run) is registered with all its
+    options and the others as one-line stubs; ``None`` registers every command in full."""
     ap = argparse.ArgumentParser(prog="jaxdrill", description="Drill-string dynamics simulator.")
     sub = ap.add_subparsers(dest="command", required=True)
-    _add_simulate(sub)
-    _add_hydraulics(sub)
-    _add_import_seed(sub)
-    _add_tnd(sub)
-    _add_calibration_command(sub, "cli_calibrate")
+    for name, (text, register) in _COMMANDS.items():
+        if command is None or name == command:
+            before = set(sub.choices)
+            register(sub)
+            if name in sub.choices or name in before:
+                continue
+        # a stub: listed in --help; (a calibration command that failed to register says so)
+        stub = sub.add_parser(name, help=text, add_help=False)
+        stub.add_argument("_rest", nargs=argparse.REMAINDER)
+        stub.set_defaults(_handler=lambda args, n=name: _unavailable(n))
     return ap
+
+
+def _unavailable(name) -> int:
+    raise RuntimeError(f"the {name!r} command is not available: its module (calibration/) "
+                       "could not be imported; run from the repository root or reinstall")
+
+
+def _cache(args) -> int:
+    from . import cache
+
+    st = cache.status()
+    if args.clear:
+        n = cache.clear()
+        where = st["directory"] or cache.directory()
+        print(f"jaxdrill: removed {n} cached executables from {where}")
+        return 0
+    state = "on" if st["enabled"] else "off"
+    print(f"jaxdrill: compilation cache {state} ({st['reason']}); folder "
+          f"{st['directory'] or cache.directory()}: {st['entries']} entries, "
+          f"{st['bytes'] / 1e6:.1f} MB")
+    return 0
 
 
 def _window_stats(t, ch, t0, t1) -> dict:
     """Means and extremes of the main channels over t0 <= t <= t1 (field and SI units)."""
+    import numpy as np
+
     sel = (t >= t0) & (t <= t1)
     if not np.any(sel):
         return {}
@@ -125,6 +220,8 @@ def summarise(res, drive, scenario=None) -> dict:
     """Key numbers of a result: final ROP, per-phase means (WOB, TOB, ROP, hookload, torque),
     bit speed extremes and stick-slip severity, first bit motion times. SI with unit suffixes
     (rpm and m/h where named so)."""
+    import numpy as np
+
     t = np.asarray(res.ts)
     ch = {k: np.asarray(v) for k, v in res.channels.items()}
     starts = list(getattr(drive, "phase_starts", ()) or [0.0])
@@ -161,6 +258,8 @@ def summarise(res, drive, scenario=None) -> dict:
 
 def _runs(t, flag):
     """(start, duration) of each run of True in ``flag`` on the grid ``t``."""
+    import numpy as np
+
     f = np.concatenate([[False], np.asarray(flag, bool), [False]])
     d = np.diff(f.astype(int))
     a, b = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
@@ -173,6 +272,8 @@ def motor_summary(t, ch, backoff_rpm=-1.0) -> dict:
     total and first-episode duration, count), rotor speed range, and back-off of the string at
     the motor (stator speed below ``backoff_rpm``: first time and total time). SI, psi where
     named so."""
+    import numpy as np
+
     from .units import from_si
 
     t = np.asarray(t)
@@ -201,44 +302,70 @@ def motor_summary(t, ch, backoff_rpm=-1.0) -> dict:
     }
 
 
+def _check_format(fmt) -> None:
+    if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise UsageError("--format parquet needs pyarrow (pip install pyarrow); use --format "
+                          "csv")
+
+
+class UsageError(ValueError):
+    """A command-line option that cannot be used; the message says which and what to do."""
+
+
+def _limits(args):
+    """The sanity limits the options ask for (a context manager)."""
+    from . import sanity
+
+    kw = {} if args.max_elements is None else {"max_elements": args.max_elements}
+    return sanity.limits(force=args.force, **kw)
+
+
+def _print_estimate(model, t1, dt, save_every) -> None:
+    from . import sanity
+
+    est = sanity.estimate(model.n, t1, dt, int(t1 / save_every) + 1)
+    print(f"jaxdrill: {model.n} elements, {est['steps']} steps of {dt:g} s; outputs "
+          f"~{est['output_bytes'] / 1e6:.3g} MB, run ~{est['run_s']:.3g} s after compilation "
+          "(estimates)", file=sys.stderr)
+
+
 def _simulate(args) -> int:
-    from .plots import element_labels, save_standard_plots
+    import dataclasses
+
     from .scenario import is_twodof_scenario, load_scenario
 
-    if args.format == "parquet" and importlib.util.find_spec("pyarrow") is None:
-        print("jaxdrill: --format parquet needs pyarrow (pip install pyarrow); "
-              "use --format csv", file=sys.stderr)
-        return 2
+    _check_format(args.format)
     for opt in ("dt", "duration"):
         v = getattr(args, opt)
-        if v is not None and not v > 0:
-            print(f"jaxdrill: --{opt} must be > 0 [s]", file=sys.stderr)
-            return 2
+        if v is not None and not (v > 0 and math.isfinite(v)):
+            raise UsageError(f"--{opt} must be > 0 [s] (got {v!r})")
     if is_twodof_scenario(args.scenario):
         return _simulate_twodof(args)
-    sc = load_scenario(args.scenario)
+    from ._outputs import OutputFolder, prepare_folder
+
+    prepare_folder(args.out)
+    with _limits(args):
+        sc = load_scenario(args.scenario)
     if args.duration is not None:
         sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run,
                                                              duration=float(args.duration)))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    dt = sc.run.dt if args.dt is None else args.dt
+    if dt > sc.run.save_every:
+        raise UsageError(f"--dt {dt:g} s is larger than the output interval [run].save_every "
+                          f"({sc.run.save_every:g} s); use a smaller step")
+    out = OutputFolder(args.out)
     t0 = time.perf_counter()
-    res = sc.run_simulation(progress=not args.no_progress, dt=args.dt)
-    wall = time.perf_counter() - t0
-    df = res.to_pandas()
-    if args.format == "parquet":
-        table = out / "result.parquet"
-        df.to_parquet(table)
-    else:
-        table = out / "result.csv"
-        df.to_csv(table)
-    summary = summarise(res, sc.drive, sc)
-    summary["wall_time_s"] = wall
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    written = [table, out / "summary.json"]
-    if not args.no_plots:
-        labels = element_labels(sc.string, sc.run.element_length)
-        written += save_standard_plots(res, out, sc.drive, name=sc.name, labels=labels)
+    try:
+        _print_estimate(sc.model, sc.run.duration, dt, sc.run.save_every)
+        with _limits(args):
+            res = sc.run_simulation(progress=not args.no_progress, dt=dt)
+        wall = time.perf_counter() - t0
+        written = _write_simulation(sc, res, out, args, wall)
+    except BaseException as e:
+        out.fail(describe_error(e), {"scenario": sc.name,
+                                     "wall_time_s": time.perf_counter() - t0})
+        raise
+    summary = json.loads(written[-1].read_text())
     mot = ""
     if "motor" in summary:
         m = summary["motor"]
@@ -251,11 +378,31 @@ def _simulate(args) -> int:
     return 0
 
 
+def _write_simulation(sc, res, out, args, wall):
+    """The table, summary and figures of a lumped-string run, through ``out``
+    (:class:`jaxdrill._outputs.OutputFolder`)."""
+    from .plots import element_labels, save_standard_plots
+
+    df = res.to_pandas()
+    if args.format == "parquet":
+        df.to_parquet(out.file("result.parquet"))
+    else:
+        df.to_csv(out.file("result.csv"))
+    summary = summarise(res, sc.drive, sc)
+    summary["wall_time_s"] = wall
+    if not args.no_plots:
+        labels = element_labels(sc.string, sc.run.element_length)
+        save_standard_plots(res, out.partial, sc.drive, name=sc.name, labels=labels)
+    return out.commit(summary)
+
+
 # SI units of the 2-DOF channels (column names of the result table)
 def summarise_twodof(res, t_steady: float, name="", stuck_threshold=0.1) -> dict:
     """Stick-slip metrics of a 2-DOF result on its steady window t >= ``t_steady`` [s]:
     severity (max − min) / (2 mean) of bit speed, peak bit speed, stuck fraction
     (|ω_b| < ``stuck_threshold`` rad/s), period, means of bit speed, TOB and drive torque."""
+    import numpy as np
+
     from . import metrics
 
     t = np.asarray(res.ts)
@@ -282,16 +429,17 @@ def summarise_twodof(res, t_steady: float, name="", stuck_threshold=0.1) -> dict
 
 
 def _simulate_twodof(args) -> int:
+    import numpy as np
     import pandas as pd
 
+    from ._outputs import OutputFolder
     from .plots import save_twodof_plot
     from .scenario import ScenarioError
     from .twodof import load_twodof_scenario, simulate_twodof
 
     if args.format == "parquet":
-        print("jaxdrill: --format parquet is not supported for 2-DOF scenarios; use --format "
-              "csv", file=sys.stderr)
-        return 2
+        raise UsageError("--format parquet is not supported for 2-DOF scenarios; use --format "
+                          "csv")
     try:
         sc = load_twodof_scenario(args.scenario)
     except ValueError as e:
@@ -300,23 +448,25 @@ def _simulate_twodof(args) -> int:
     t1 = float(args.duration) if args.duration is not None else sc.t1
     dt = float(args.dt) if args.dt is not None else sc.dt
     save_every = sc.save_every or max(dt, min(0.05, t1 / 200.0))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = OutputFolder(args.out)
     t0 = time.perf_counter()
-    res = simulate_twodof(sc.params, sc.drive, t1, dt=dt, save_every=save_every, y0=sc.y0)
-    wall = time.perf_counter() - t0
-    from .channels import column_name
+    try:
+        res = simulate_twodof(sc.params, sc.drive, t1, dt=dt, save_every=save_every, y0=sc.y0)
+        wall = time.perf_counter() - t0
+        from .channels import column_name
 
-    cols = {column_name(k): np.asarray(v) for k, v in res.channels.items()}
-    df = pd.DataFrame(cols, index=pd.Index(np.asarray(res.ts), name="time_s"))
-    table = out / "result.csv"
-    df.to_csv(table)
-    summary = summarise_twodof(res, 0.5 * float(np.asarray(res.ts)[-1]), name=name)
-    summary.update(mode=sc.drive.mode, friction=sc.params.friction, dt_s=dt, wall_time_s=wall)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    written = [table, out / "summary.json"]
-    if not args.no_plots:
-        written += save_twodof_plot(res, out, name=name)
+        cols = {column_name(k): np.asarray(v) for k, v in res.channels.items()}
+        df = pd.DataFrame(cols, index=pd.Index(np.asarray(res.ts), name="time_s"))
+        df.to_csv(out.file("result.csv"))
+        summary = summarise_twodof(res, 0.5 * float(np.asarray(res.ts)[-1]), name=name)
+        summary.update(mode=sc.drive.mode, friction=sc.params.friction, dt_s=dt,
+                       wall_time_s=wall)
+        if not args.no_plots:
+            save_twodof_plot(res, out.partial, name=name)
+        written = out.commit(summary)
+    except BaseException as e:
+        out.fail(describe_error(e), {"scenario": name})
+        raise
     sev = summary["stick_slip_severity"]
     print(f"jaxdrill: {name} (2-DOF, {sc.drive.mode} drive): {t1:.1f} s simulated in "
           f"{wall:.1f} s; severity {sev if sev is None else round(sev, 3)}; "
@@ -324,20 +474,33 @@ def _simulate_twodof(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``jaxdrill`` command; returns the exit code."""
-    from .scenario import ScenarioError
+def _command_of(argv) -> str | None:
+    for a in argv:
+        if not a.startswith("-"):
+            return a
+    return None
 
-    ap = build_parser()
+
+def main(argv=None) -> int:
+    """Entry point of the ``jaxdrill`` command; returns the exit code. A failure prints one
+    line, ``jaxdrill: <what>: <cause> (<fix>)``, to stderr and returns 2 (130 when
+    interrupted); ``JAXDRILL_TRACEBACK=1`` re-raises it instead."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = _command_of(argv)
+    ap = build_parser(command if command in _COMMANDS else "")
     args = ap.parse_args(argv)
     try:
         return int(args._handler(args) or 0)
-    except ScenarioError as e:
-        print(f"jaxdrill: error in scenario: {e}", file=sys.stderr)
+    except SystemExit as e:  # a calibration command ends with SystemExit("message")
+        if e.code is None or isinstance(e.code, int):
+            return int(e.code or 0)
+        print(f"jaxdrill: error: {_first_meaningful(str(e.code))}", file=sys.stderr)
         return 2
-    except ValueError as e:  # bad input caught by a library check (units, config, survey, ...)
-        print(f"jaxdrill: error: {e}", file=sys.stderr)
-        return 2
+    except BaseException as e:
+        if os.environ.get("JAXDRILL_TRACEBACK", "") not in ("", "0"):
+            raise
+        print(f"jaxdrill: {describe_error(e)}", file=sys.stderr)
+        return 130 if isinstance(e, KeyboardInterrupt) else 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,7 +17,7 @@ __all__ = ["surface_figure", "downhole_figure", "elements_figure", "motor_figure
            "save_standard_plots", "twodof_figure", "save_twodof_plot", "hydraulics_figure",
            "surge_swab_figure", "tnd_tension_figure", "tnd_torque_figure",
            "tnd_broomstick_figure", "tnd_margin_figure", "tnd_lockup_figure",
-           "save_tnd_plan_plots"]
+           "save_tnd_plan_plots", "sweep_figure", "sweep_figures"]
 
 
 def _plt():
@@ -463,3 +463,46 @@ def save_tnd_plan_plots(pl, out_dir, title="") -> list[Path]:
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def sweep_figure(df, fields, metric, title="", grid=True):
+    """One metric of a sweep table: a heat map over the first two swept fields (mean over any
+    others, :func:`jaxdrill.sweep.heatmap`) for a grid, a scatter coloured by the metric for a
+    Latin hypercube, a line for one field. Failed rows (``ok`` False) are left out (blank)."""
+    plt = _plt()
+    d = df[df["ok"].astype(bool)] if "ok" in df else df
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    if len(fields) == 1:
+        g = d.groupby(fields[0])[metric].mean()
+        ax.plot(g.index, g.to_numpy(), "o-")
+        ax.set_xlabel(fields[0])
+        ax.set_ylabel(metric)
+    elif grid:
+        from .sweep import heatmap
+
+        heatmap(d, fields[0], fields[1], metric, ax=ax)
+    else:
+        sc = ax.scatter(d[fields[0]], d[fields[1]], c=d[metric], cmap="viridis", s=30)
+        ax.set_xlabel(fields[0])
+        ax.set_ylabel(fields[1])
+        fig.colorbar(sc, ax=ax, label=metric)
+    n_bad = len(df) - len(d)
+    ax.set_title(title or metric + (f" ({n_bad} failed runs blank)" if n_bad else ""))
+    fig.tight_layout()
+    return fig
+
+
+def sweep_figures(df, fields, metrics, out_dir, grid=True) -> list[Path]:
+    """Write ``heatmap_<metric>.png`` for each metric column (:func:`sweep_figure`)."""
+    plt = _plt()
+    out_dir = Path(out_dir)
+    out = []
+    for m in metrics:
+        if m not in df or not np.any(np.isfinite(df[m].to_numpy(dtype=float))):
+            continue
+        fig = sweep_figure(df, fields, m, grid=grid)
+        p = out_dir / f"heatmap_{m}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        out.append(p)
+    return out
