@@ -321,10 +321,14 @@ def _limits(args):
 
 
 def _print_estimate(model, t1, dt, save_every) -> None:
+    """Before a big run (over a minute of run time, 1000 elements or 500 MB of outputs): its
+    estimated size and run time, on stderr."""
     from . import sanity
 
     est = sanity.estimate(model.n, t1, dt, int(t1 / save_every) + 1)
-    print(f"jaxdrill: {model.n} elements, {est['steps']} steps of {dt:g} s; outputs "
+    if est["run_s"] < 60 and model.n < 1000 and est["output_bytes"] < 5e8:
+        return
+    print(f"jaxdrill: large run: {model.n} elements, {est['steps']} steps of {dt:g} s; outputs "
           f"~{est['output_bytes'] / 1e6:.3g} MB, run ~{est['run_s']:.3g} s after compilation "
           "(estimates)", file=sys.stderr)
 

@@ -467,7 +467,11 @@ def check_twodof(params, dt=None) -> None:
         raise SanityError("params.mu_c", "params.mu_c: the Coulomb (dynamic) coefficient must "
                           "not exceed the static one mu_s")
     if dt is not None and not _traced(dt):
-        period = 2 * math.pi * math.sqrt(float(np.min(params.J_b)) / float(np.max(params.k)))
+        # the torsional mode of the two inertias on the string spring (shorter than the bit
+        # on a clamped top, so it bounds both the speed-driven and the free-top cases)
+        k, jb, jt = (float(np.max(params.k)), float(np.min(params.J_b)),
+                     float(np.min(params.J_t)))
+        period = 2 * math.pi / math.sqrt(k * (1.0 / jb + 1.0 / jt))
         if dt > period / 20:
             _warn("simulation.dt", f"dt = {dt:g} s is coarse for the 2-DOF model: its "
                   f"torsional period is {period:.3g} s; use dt <= {_round_down(period / 20):g} s "

@@ -510,6 +510,12 @@ def run_sweep(spec: SweepSpec, out, *, fresh=False, executor=None, progress=True
                               extra={"files": _files_sha(spec), "metrics": list(spec.metrics),
                                      "window_start": spec.window_start,
                                      "stuck_threshold": spec.stuck_threshold})
+    from ._outputs import prepare_folder
+    from .sweep import _has_parquet, prepare_sweep_folder
+
+    # a folder holding another sweep is refused before anything in it changes
+    fmt = fmt or ("parquet" if _has_parquet() else "csv")
+    prepare_sweep_folder(prepare_folder(out) / "chunks", parts, design, chunk, fmt, fresh)
     outf = OutputFolder(out)
     t0 = time.perf_counter()
 

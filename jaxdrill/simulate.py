@@ -179,6 +179,14 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         n_out = ts.size
     else:
         n_out = None
+    if n_out is not None and concrete:
+        # checked here, not inside the compiled program (see _checked_on_host)
+        if ts.ndim != 1 or ts.size < 1 or not np.all(np.isfinite(ts)):
+            raise ValueError("simulate: ts must be a non-empty 1-D array of finite times [s]")
+        if np.any(np.diff(ts) < 0) or ts[0] < 0 or ts[-1] > t1 * (1 + 1e-9):
+            raise ValueError(f"simulate: ts must be non-decreasing within [0, t1 = {t1:g}] s "
+                             f"(got {ts[0]:g} .. {ts[-1]:g})")
+        ts = np.minimum(ts, t1)  # rounding of save_every * k may pass t1 by an ulp
     if channels is not None:
         channels_fn = _select(channels_fn, channels, y0, args)
     solver = SemiImplicit() if solver is None else solver

@@ -537,6 +537,9 @@ def simulate_twodof(params: TwoDOF, drive: TwoDOFDrive, t1: float, *, dt: float 
     for name, v in (("t1", t1), ("dt", dt)):
         if not isinstance(v, jax.core.Tracer) and not v > 0:
             raise ValueError(f"simulate_twodof: {name} must be > 0 [s], got {v!r}")
+    from .sanity import check_twodof
+
+    check_twodof(params, dt if isinstance(solver, (type(None), TwoDOFSemiImplicit)) else None)
     if ts is None:
         n_out = int(math.floor(t1 / save_every + 1e-9)) + 1
         ts = jnp.linspace(0.0, save_every * (n_out - 1), n_out)

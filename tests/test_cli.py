@@ -110,3 +110,99 @@ def test_simulate_twodof_scenario_dispatches(tmp_path):
 def test_simulate_bad_duration_exits_2(tiny_toml, tmp_path, capsys):
     rc = main(["simulate", str(tiny_toml), "--out", str(tmp_path), "--duration", "0"])
     assert rc == 2 and "--duration" in capsys.readouterr().err
+
+
+# -- failures end in one line and exit 2; outputs are never stale (issue 19) ---------------------
+def _one_line(err):
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("jaxdrill: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_second_run_removes_stale_figures_and_a_failed_run_keeps_nothing_current(
+        tiny_toml, tmp_path, monkeypatch, capsys):
+    """Run 1 writes figures; run 2 with --no-plots removes them (they belong to run 1); run 3
+    fails: its summary says so and run 2's table moves to previous/, so nothing in the folder
+    looks like a current result; run 4 succeeds and clears previous/."""
+    from jaxdrill.scenario import Scenario
+    from jaxdrill.simulate import SolveError
+
+    out = tmp_path / "o"
+    assert main(["simulate", str(tiny_toml), "--out", str(out), "--no-progress"]) == 0
+    assert (out / "surface.png").exists()
+    assert main(["simulate", str(tiny_toml), "--out", str(out), "--no-progress",
+                 "--no-plots"]) == 0
+    assert not any(out.glob("*.png")) and (out / "result.csv").exists()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["files"] == ["result.csv", "summary.json"]
+    capsys.readouterr()
+
+    def fails(self, **kw):
+        raise SolveError("jaxdrill.simulate failed: the semi-implicit Newton iteration did not "
+                         "converge in a step: reduce dt")
+
+    monkeypatch.setattr(Scenario, "run_simulation", fails)
+    assert main(["simulate", str(tiny_toml), "--out", str(out), "--no-progress"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith("jaxdrill: the simulation failed: ") and "reduce dt" in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and "reduce dt" in s["error"]
+    assert not (out / "result.csv").exists() and (out / "previous" / "result.csv").exists()
+    assert not list(out.glob(".partial-*"))
+    monkeypatch.undo()
+    assert main(["simulate", str(tiny_toml), "--out", str(out), "--no-progress",
+                 "--no-plots"]) == 0
+    assert not (out / "previous").exists()
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+
+
+@pytest.mark.parametrize("error, words", [
+    (RuntimeError("boom"), "unexpected error (RuntimeError): boom (rerun with "
+                           "JAXDRILL_TRACEBACK=1"),
+    (MemoryError(), "out of memory (use fewer elements"),
+    (KeyboardInterrupt(), "interrupted"),
+])
+def test_any_failure_is_one_line(tiny_toml, tmp_path, monkeypatch, capsys, error, words):
+    from jaxdrill.scenario import Scenario
+
+    def raises(self, **kw):
+        raise error
+
+    monkeypatch.setattr(Scenario, "run_simulation", raises)
+    rc = main(["simulate", str(tiny_toml), "--out", str(tmp_path / "o"), "--no-progress"])
+    assert rc == (130 if isinstance(error, KeyboardInterrupt) else 2)
+    assert words in _one_line(capsys.readouterr().err)
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "failed"
+
+
+def test_bad_paths_and_options_are_one_line(tiny_toml, tmp_path, capsys):
+    afile = tmp_path / "a.txt"
+    afile.write_text("x")
+    cases = [
+        (["simulate", str(tiny_toml), "--out", str(afile)], "is a file; give a folder"),
+        (["simulate", str(tiny_toml), "--out", str(afile / "sub")], "as a parent"),
+        (["simulate", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")],
+         "scenario file not found"),
+        (["simulate", str(tiny_toml), "--out", str(tmp_path / "o"), "--dt", "0.5"],
+         "larger than the output interval"),
+        (["calibrate", str(tmp_path / "none.toml")], "none.toml"),
+        (["tnd", "calibrate", "--csv", str(tmp_path / "no.csv"), "--survey", "s.csv",
+          "--string", str(tmp_path / "no_string.csv"), "--shoe-md", "100"], "no_string.csv"),
+        (["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path / "s")],
+         "sweep file not found"),
+    ]
+    for argv, words in cases:
+        rc = main(argv)
+        line = _one_line(capsys.readouterr().err)
+        assert rc == 2 and words in line, (argv, line)
+
+
+def test_stubs_list_every_command_without_loading_them(capsys):
+    """`jaxdrill --help` registers the commands as stubs: their names and help are listed."""
+    ap = build_parser("")
+    text = ap.format_help()
+    for name in ("simulate", "sweep", "hydraulics", "import-seed", "tnd", "calibrate", "cache"):
+        assert name in text
+    assert main(["cache"]) == 0
+    assert "compilation cache" in capsys.readouterr().out

@@ -53,7 +53,7 @@ def small():
 
 
 def _drive(d1, d2, rpm, rop):
-    return jd.drive_from_phases([jd.Phase("drill", d1, rop, rpm * RPM, ramp=0.3),
+    return jd.drive_from_phases([jd.Phase("drill", d1, rop, rpm * RPM, ramp=0.1),
                                  jd.Phase("rotate_off_bottom", d2, 0.0, rpm * RPM)])
 
 
@@ -62,38 +62,38 @@ def test_dt_t1_drive_and_channels_share_one_compilation(small):
     one compilation of the solve; each run follows its own inputs. (t1 / dt within one power
     of two shares max_steps, the output count within 1/8 shares the padded grid.)"""
     with Compiles() as c:
-        a = jd.simulate(small, _drive(0.5, 0.5, 60, 0.005), 1.0, dt=0.01,
+        a = jd.simulate(small, _drive(0.5, 0.5, 60, 0.005), 1.0, dt=0.005,
                         channels=("hookload", "bit_speed"))
         n = c.solves()
-        b = jd.simulate(small, _drive(0.7, 0.4, 90, 0.003), 1.1, dt=0.01,
+        b = jd.simulate(small, _drive(0.7, 0.4, 90, 0.003), 1.1, dt=0.005,
                         channels=("hookload", "bit_speed"))
-        d = jd.simulate(small, _drive(0.2, 0.9, 30, 0.001), 0.9, dt=0.0125,
+        d = jd.simulate(small, _drive(0.2, 0.9, 30, 0.001), 0.9, dt=0.00625,
                         channels=["hookload", "bit_speed"])
         assert n <= 1 and c.solves() == n, c.events
         # another selection is another output structure: one more compilation, once
-        e = jd.simulate(small, _drive(0.5, 0.5, 60, 0.005), 1.0, dt=0.01, channels="wob")
-        jd.simulate(small, _drive(0.5, 0.6, 70, 0.005), 1.05, dt=0.01, channels="wob")
+        e = jd.simulate(small, _drive(0.5, 0.5, 60, 0.005), 1.0, dt=0.005, channels="wob")
+        jd.simulate(small, _drive(0.5, 0.6, 70, 0.005), 1.05, dt=0.005, channels="wob")
         assert c.solves() == n + 1, c.events
     assert set(a.channels) == {"hookload", "bit_speed"} and set(e.channels) == {"wob"}
     # each run has its own grid and its own drive: top drive at 90 rpm in b at the end
     assert a.ts.shape == (11,) and b.ts.shape == (12,) and d.ts.shape == (10,)
     assert float(b.ts[-1]) == pytest.approx(1.1)
     assert not np.allclose(np.asarray(a.hookload)[-1], np.asarray(b.hookload)[-1])
-    assert a.stats["num_steps"] == 100 and b.stats["num_steps"] == 110
-    assert d.stats["num_steps"] == 72
+    assert a.stats["num_steps"] == 200 and b.stats["num_steps"] == 220
+    assert d.stats["num_steps"] == 144
 
 
 def test_segmented_solve_takes_the_steps_of_one_solve(small):
     """progress=True solves in pieces between which the bar moves; the pieces start and end on
     the whole solve's step times, so outputs agree to rounding and the step count is equal."""
     drive = _drive(0.6, 0.6, 60, 0.005)
-    one = jd.simulate(small, drive, 1.2, dt=0.01)
-    seg = jd.simulate(small, drive, 1.2, dt=0.01, progress=True)
-    assert int(seg.stats["num_steps"]) == int(one.stats["num_steps"]) == 120
+    one = jd.simulate(small, drive, 1.2, dt=0.005)
+    seg = jd.simulate(small, drive, 1.2, dt=0.005, progress=True)
+    assert int(seg.stats["num_steps"]) == int(one.stats["num_steps"]) == 240
     for k in ("hookload", "surface_torque", "bit_speed", "element_tension"):
         np.testing.assert_allclose(seg.channels[k], one.channels[k], rtol=1e-9, atol=1e-9)
-    pieces = _segments(1.2, 0.01, np.asarray(one.ts), 50)
-    assert len(pieces) == 30 and pieces[0][0] == 0.0 and pieces[-1][1] == 1.2
+    pieces = _segments(1.2, 0.005, np.asarray(one.ts), 50)
+    assert len(pieces) == 50 and pieces[0][0] == 0.0 and pieces[-1][1] == 1.2
     assert sum(p[4] for p in pieces) == 13  # every output in exactly one piece
     assert len({p[3].size for p in pieces}) == 1  # one padded size: one compiled program
 
@@ -114,7 +114,7 @@ _CHILD = textwrap.dedent("""
         lambda e, **kw: ev.__setitem__("hits", ev["hits"] + (e.endswith("cache_hits"))))
     m = jd.build_model(uniform_string(300.0, 2), straight_well(0.0, 1000.0))
     d = jd.drive_from_phases([jd.Phase("rotate_off_bottom", 0.3, 0.0, 6.0, ramp=0.1)])
-    r = jd.simulate(m, d, 0.3, dt=0.01, save_every=0.1)
+    r = jd.simulate(m, d, 0.3, dt=0.004, save_every=0.1)
     ev["hookload"] = np.asarray(r.hookload).tolist()
     ev["x64"] = str(np.asarray(r.hookload).dtype)
     print(json.dumps(ev))
@@ -131,6 +131,7 @@ def _child(cache_dir, env_extra=None):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow  # three fresh processes, two compilations (~30 s idle, ~100 s under load)
 def test_a_second_process_reads_the_compiled_solve_from_the_cache(tmp_path):
     """First process: the solve compiles and is written to the cache folder; second process:
     cache hits, the solve's compile time is the read-back (a small fraction), same numbers.
