@@ -16,8 +16,14 @@ Coefficients from confined compressive strength (seed 000, "Bit-rock interaction
 - μ_rock = −0.0201 CCS[ksi] + 1.5333 (linear lab correlation, 0..60 ksi).
 - log-linear alternative for hard rock (our construction, positive for all CCS): the exponential
   through the seed table's 2 ksi and 60 ksi points, μ_rock = 1.5730 exp(−0.026171 CCS[ksi]).
-- k_WOB = f_c · (0.5 CCS[ksi]) · (1500 lbf) / DOC_ss · (D_bit / 12.25 in), f_c = 0.8 the cutting
-  fraction, DOC_ss = 27 m/h / 120 rpm = 0.147 in/rev.
+- the seed simulator's code (Open-Source-Drilling-Community/Dixit-Drillstring-Model-2023,
+  ``initialize.py``) uses a logarithmic fit instead, μ_rock = −0.349 ln(CCS[ksi]) + 2.0436
+  (1.80 at 2 ksi where the linear law gives 1.49; ``mu_rock="seed_log"``, for parity with seed
+  runs; negative above 349 ksi).
+- k_WOB = f_c · (0.5 CCS[ksi]) · WOB_ss / DOC_ss · (D_bit / 12.25 in), f_c = 0.8 the cutting
+  fraction, with the steady-state reference WOB_ss = 1500 lbf and DOC_ss = ROP_ss / RPM_ss =
+  27 m/h / 120 rpm = 0.147 in/rev (seed 000's values; the seed code reads them from its
+  workbook's steady_state_inputs, so they are arguments here).
 - k_TQ = (k_WOB / f_c) · D_bit · μ_rock / 3 (seed 000 writes the division by the cutting fraction;
   ../shared/EQUATIONS.md omits it; we follow the seed document).
 """
@@ -33,7 +39,8 @@ import numpy as np
 from .friction import smooth_relu, smooth_sign, smooth_step
 from .units import to_si
 
-__all__ = ["mu_rock_linear", "mu_rock_loglinear", "k_wob_from_ccs", "k_tq_from_ccs",
+__all__ = ["mu_rock_linear", "mu_rock_loglinear", "mu_rock_seed_log", "MU_ROCK_LAWS",
+           "k_wob_from_ccs", "k_tq_from_ccs",
            "bit_reaction", "Formation", "DOC_SS", "CUTTING_FRACTION", "interp_profile",
            "bit_forces", "surface_ahead", "blade_cuts", "cut_rate", "surface_rate",
            "surface_step"]
@@ -65,19 +72,39 @@ def mu_rock_loglinear(ccs):
     return _LOGLIN_A * np.exp(_LOGLIN_B * _ksi(ccs))
 
 
-def k_wob_from_ccs(ccs, bit_diameter):
-    """Cutting stiffness k_WOB [N/m] from CCS [Pa] and bit diameter [m] (seed 000)."""
-    return (CUTTING_FRACTION * 0.5 * _ksi(ccs) * WOB_SS / DOC_SS
+def mu_rock_seed_log(ccs):
+    """The seed code's logarithmic correlation −0.349 ln(CCS[ksi]) + 2.0436; ``ccs`` [Pa]
+    (> 0; positive below 349 ksi)."""
+    k = np.asarray(_ksi(ccs), float)
+    if np.any(k <= 0) or np.any(k >= math.exp(2.0436 / 0.349)):
+        raise ValueError("mu_rock_seed_log: CCS must be within 0..349 ksi (the log law is "
+                         "negative above); use mu_rock='loglinear' for harder rock")
+    return -0.349 * np.log(k) + 2.0436
+
+
+MU_ROCK_LAWS = {"linear": mu_rock_linear, "loglinear": mu_rock_loglinear,
+                "seed_log": mu_rock_seed_log}
+
+
+def k_wob_from_ccs(ccs, bit_diameter, wob_ss=WOB_SS, rop_ss=ROP_SS, rpm_ss=RPM_SS):
+    """Cutting stiffness k_WOB [N/m] from CCS [Pa] and bit diameter [m] (seed 000), with the
+    steady-state reference WOB_ss [N], ROP_ss [m/s] and RPM_ss [rev/min]."""
+    if not (wob_ss > 0 and rop_ss > 0 and rpm_ss > 0):
+        raise ValueError("the steady-state reference wob_ss, rop_ss and rpm_ss must be > 0")
+    doc_ss = rop_ss / (rpm_ss / 60.0)  # [m/rev]
+    return (CUTTING_FRACTION * 0.5 * _ksi(ccs) * wob_ss / doc_ss
             * (bit_diameter / to_si(12.25, "in")))
 
 
-def k_tq_from_ccs(ccs, bit_diameter, mu_rock="linear"):
-    """Torque coefficient k_TQ [N m / m] from CCS [Pa] and bit diameter [m] (seed 000)."""
-    mu = {"linear": mu_rock_linear, "loglinear": mu_rock_loglinear}
-    if mu_rock not in mu:
-        raise ValueError(f"mu_rock must be 'linear' or 'loglinear' (got {mu_rock!r})")
-    return (k_wob_from_ccs(ccs, bit_diameter) / CUTTING_FRACTION * bit_diameter
-            * mu[mu_rock](ccs) / 3.0)
+def k_tq_from_ccs(ccs, bit_diameter, mu_rock="linear", wob_ss=WOB_SS, rop_ss=ROP_SS,
+                  rpm_ss=RPM_SS):
+    """Torque coefficient k_TQ [N m / m] from CCS [Pa] and bit diameter [m] (seed 000);
+    ``mu_rock`` names the rock-friction law (:data:`MU_ROCK_LAWS`)."""
+    if mu_rock not in MU_ROCK_LAWS:
+        raise ValueError(f"mu_rock must be one of {', '.join(map(repr, MU_ROCK_LAWS))} "
+                         f"(got {mu_rock!r})")
+    return (k_wob_from_ccs(ccs, bit_diameter, wob_ss, rop_ss, rpm_ss) / CUTTING_FRACTION
+            * bit_diameter * MU_ROCK_LAWS[mu_rock](ccs) / 3.0)
 
 
 def bit_reaction(penetration, v_bit, w_bit, k_wob, k_tq, c_bit, doc_width, omega_width,

@@ -11,16 +11,17 @@ from __future__ import annotations
 from typing import NamedTuple
 
 __all__ = ["Channel", "CHANNELS", "unit_of", "column_name", "string_channels",
-           "surface_channels"]
+           "surface_channels", "warn_if_buckled"]
 
 
 class Channel(NamedTuple):
     unit: str  # SI unit suffix (a name of jaxdrill.units.UNITS, or "1" for a ratio/flag)
     doc: str
-    model: str  # "string" (jaxdrill.simulate), "control", "motor" or "twodof"
+    model: str  # "string" (jaxdrill.simulate), "control", "motor", "fluid" or "twodof"
 
 
-_S, _C, _M, _T = "string", "control", "motor", "twodof"
+# "fluid": models with a mud motor or a circulating fluid (build_model(hydraulics=...))
+_S, _C, _M, _F, _T = "string", "control", "motor", "fluid", "twodof"
 
 CHANNELS: dict[str, Channel] = {
     # surface
@@ -46,17 +47,32 @@ CHANNELS: dict[str, Channel] = {
     "element_tension": Channel("N", "mean axial force of each element (tension positive)", _S),
     "element_torque": Channel("N_m", "mean torque of each element", _S),
     "element_md": Channel("m", "centre measured depth of each element", _S),
+    "element_normal_force": Channel("N", "wall contact (normal) force of each element", _S),
+    "element_friction_force": Channel("N", "axial contact friction on each element, down "
+                                      "positive (borehole damping and fluid drag not "
+                                      "included)", _S),
+    "element_friction_torque": Channel("N_m", "contact friction torque on each element, "
+                                       "clockwise positive (borehole damping not included)",
+                                       _S),
+    "element_buckling": Channel("1", "buckling state of each element: 0 none, 1 sinusoidal, "
+                                "2 helical (compression against jaxdrill.buckling's critical "
+                                "loads at the element's depth)", _S),
+    "element_compression_ratio": Channel("1", "compression (minus element_tension) over the "
+                                         "critical sinusoidal load: > 1 buckled", _S),
     # surface control (jaxdrill.control)
     "top_drive_torque": Channel("N_m", "top-drive motor torque", _C),
     "top_drive_speed_setpoint": Channel("rad_per_s", "speed set-point of the top drive", _C),
     "top_drive_integral": Channel("N_m", "integral term of the top-drive PI controller", _C),
     "wob_estimate": Channel("N", "surface WOB estimate: off-bottom hookload minus hookload", _C),
     # mud motor (jaxdrill.motor)
-    "flow_rate": Channel("m3_per_s", "pump flow rate through the motor", _M),
+    "flow_rate": Channel("m3_per_s", "pump flow rate through the string", _F),
     "motor_torque": Channel("N_m", "torque the rotor transmits", _M),
     "motor_speed": Channel("rad_per_s", "rotor speed relative to the stator", _M),
     "motor_dp": Channel("Pa", "motor differential pressure", _M),
-    "standpipe_pressure": Channel("Pa", "standpipe pressure", _M),
+    "standpipe_pressure": Channel("Pa", "standpipe pressure: with a fluid the circulating "
+                                  "losses (surface + pipe + bit + annulus) plus the motor ΔP "
+                                  "(jaxdrill.hydraulics.circulating); without, the motor's "
+                                  "k Q² + ΔP", _F),
     "stator_speed": Channel("rad_per_s", "rotary speed of the stator (string above the motor)",
                             _M),
     "motor_stalled": Channel("1", "1 while the motor is stalled", _M),
@@ -88,7 +104,11 @@ def string_channels(model, drive, t, y, block, v_td, w_td, td_angle=0.0):
     import jax.numpy as jnp
 
     from . import bit as bitlaw
+    from . import forces
+    from . import hydraulics as hyd
     from . import motor as pdm
+    from .buckling import buckling_state, element_critical_loads
+    from .friction import contact_friction
     from .springs import spring_loads
 
     flow = drive.flow_at(t)
@@ -103,6 +123,20 @@ def string_channels(model, drive, t, y, block, v_td, w_td, td_angle=0.0):
     # loads at element centres: mean of the springs above and below (the bit below the last)
     below_t = jnp.concatenate([tension[1:], -jnp.reshape(wob, (1,))])
     below_q = jnp.concatenate([torque[1:], jnp.reshape(tob, (1,))])
+    md = model.element_md(block, y.u)
+    t_mean = 0.5 * (tension + below_t)
+    # contact: the force balance's own normal force and friction law (jaxdrill.forces)
+    lag = forces.lagged(model, block, y.u, y.s, y.v[-1], y.w[-1], flow)
+    r = model.contact_radius
+    f_ax, f_tan = contact_friction(y.v, y.w * r, lag.normal_force, lag.geo.mu_s, lag.geo.mu_k,
+                                   model.v_stribeck, model.v_reg)
+    # buckling at the elements' current depth (jaxdrill.buckling)
+    half = 0.5 * model.length
+    clearance = jnp.maximum(0.5 * (model.hole_at(md) - model.buckling_od), 1e-4)
+    f_sin, f_hel = element_critical_loads(model.bending_stiffness, model.buckling_weight,
+                                          clearance, model.tangent(md - half),
+                                          model.tangent(md + half), model.length)
+    compression = -t_mean
     out = dict(
         hookload=tension[0] + model.block_weight,
         surface_torque=torque[0],
@@ -120,13 +154,50 @@ def string_channels(model, drive, t, y, block, v_td, w_td, td_angle=0.0):
         rop=bitlaw.cut_rate(model, d, y.w[-1]),
         element_velocity=y.v,
         element_speed=y.w,
-        element_tension=0.5 * (tension + below_t),
+        element_tension=t_mean,
         element_torque=0.5 * (torque + below_q),
-        element_md=model.element_md(block, y.u),
+        element_md=md,
+        element_normal_force=lag.normal_force,
+        element_friction_force=f_ax,
+        element_friction_torque=f_tan * r,
+        element_buckling=buckling_state(compression, f_sin, f_hel).astype(float),
+        element_compression_ratio=compression / f_sin,
     )
     if model.motor is not None:
         out.update(pdm.motor_channels(model, flow, y, w_m, torque))
+    if model.fluid is not None:  # SPP from the circulating losses along the elements
+        dp = out["motor_dp"] if model.motor is not None else 0.0
+        parts = hyd.circulating(model.fluid.hydraulics, model.flow_path(block, y.u), flow, dp,
+                                y.v)
+        out.update(flow_rate=flow, standpipe_pressure=parts["spp"])
     return out
+
+
+def warn_if_buckled(result, stacklevel: int = 2) -> bool:
+    """Warn (``UserWarning``) when a result's ``element_buckling`` channel shows an element
+    whose compression exceeded its critical sinusoidal load; naming the first element and time.
+    Returns whether it warned (False without the channel, or while traced)."""
+    import warnings
+
+    import jax
+    import numpy as np
+
+    ch = result.channels.get("element_buckling") if isinstance(result.channels, dict) else None
+    if ch is None or isinstance(ch, jax.core.Tracer):
+        return False
+    state = np.asarray(ch)
+    if state.ndim != 2 or not np.any(state >= 1):
+        return False
+    ti, ei = np.argwhere(state >= 1)[0]
+    ratio = result.channels.get("element_compression_ratio")
+    how = "" if ratio is None else f" ({float(np.asarray(ratio)[ti, ei]):.2f} x F_sin)"
+    n_el = int(np.any(state >= 1, axis=0).sum())
+    helical = ", some helically" if np.any(state >= 2) else ""
+    warnings.warn(f"buckling: element {ei + 1} is compressed above its critical sinusoidal load"
+                  f"{how} at t = {float(np.asarray(result.ts)[ti]):.2f} s; {n_el} element(s) "
+                  f"buckle during the run{helical} (channels element_buckling, "
+                  "element_compression_ratio; jaxdrill.buckling)", stacklevel=stacklevel + 1)
+    return True
 
 
 def surface_channels(t, y, args):

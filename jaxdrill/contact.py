@@ -32,7 +32,8 @@ from .friction import contact_friction
 
 __all__ = ["soft_string_normal_force", "soft_string_force_vector", "contact_norm",
            "NORMAL_FORCE_FLOOR", "Geometry", "geometry", "table_tangent", "in_casing",
-           "mean_tension", "normal_force_at", "contact_forces", "contact_forces_at", "contact_law"]
+           "mean_tension", "normal_force_at", "weight_normal_force_at", "contact_forces",
+           "contact_forces_at", "contact_law"]
 
 # [N] regularisation of |.|: keeps the gradient finite where the force vanishes (a vertical,
 # straight element); far below any load of interest (steady T&D stays exact to 1e-9 N m in a
@@ -122,6 +123,17 @@ def normal_force_at(model, block, u, tension_el, wob_el):
     tbar = mean_tension(tension_el, wob_el)
     return _normal_force_core(model.geo_tangent, model.geo_md0, model.geo_step,
                               0.5 * model.length, model.weight, md, tbar)
+
+
+def weight_normal_force_at(model, block, u):
+    """The seed code's normal force B_f m g sin I per element [N] (its ``survey_interpol``: the
+    buoyed weight across the axis, no tension term), with the inclination at each element's
+    bottom end, where the seed interpolates its survey; ``build_model(normal_force=
+    "weight_only")``, for parity with seed runs."""
+    md = model.element_md(block, u) + 0.5 * model.length
+    t = model.tangent(md)
+    glat = jnp.array([0.0, 0.0, 1.0]) - t[:, 2:3] * t  # |ĝ − (ĝ·t) t| = sin I
+    return contact_norm(model.weight[:, None] * glat)
 
 
 def _table_tangent(table, md0, step, md):

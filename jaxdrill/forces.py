@@ -4,8 +4,8 @@
 
 Forces on element i (down and clockwise positive; :mod:`jaxdrill.model` for the topology):
 
-    m v̇ = −T_i + T_{i+1} + W cos I − F_fric,ax − c_bh,ax v       (− WOB on the last element)
-    J ω̇ =  Q_i − Q_{i+1} − r F_fric,tan − c_bh,t r² ω            (− TOB on the last element)
+    m v̇ = −T_i + T_{i+1} + W cos I − F_fric,ax − c_bh,ax v + F_fluid  (− WOB − F_jet at the bit)
+    J ω̇ =  Q_i − Q_{i+1} − r F_fric,tan − c_bh,t r² ω                    (− TOB at the bit)
 
 - springs (:mod:`jaxdrill.springs`): elastic at the positions q = (u, φ), structural damping at
   the velocities x = (v, ω), with the drive side of spring 0 at the top kinematics (:class:`Top`)
@@ -15,7 +15,12 @@ Forces on element i (down and clockwise positive; :mod:`jaxdrill.model` for the 
   vector field, the predicted midpoint in the implicit step);
 - contact friction and borehole drag (:func:`jaxdrill.contact.contact_forces`) at the
   velocities, with the lagged normal force;
-- the bit (:func:`jaxdrill.bit.bit_forces`) at the bit depth from q and the bit's velocities.
+- the bit (:func:`jaxdrill.bit.bit_forces`) at the bit depth from q and the bit's velocities;
+- with a fluid (``Model.fluid``, :func:`fluid_forces`): the annular fluid's axial force on each
+  element at its own velocity and the pump flow (:func:`jaxdrill.hydraulics.element_fluid_drag`,
+  hole diameter at the lagged depth) and the jets' push ρ Q²/A on the bit
+  (:func:`jaxdrill.hydraulics.jet_force`). ``build_model`` then sets the axial borehole
+  damping c_bh,ax to 0 unless it is given: the seed's c_a is a stand-in for the same mud drag.
 
 A new force is one function in one module, added here: in :func:`net_forces`, and beside it in
 :func:`local_jacobian` if it depends nonlinearly on an element's own velocity (the implicit
@@ -30,13 +35,21 @@ import jax
 import jax.numpy as jnp
 
 from . import bit as bitlaw
+from . import hydraulics as hyd
 from . import motor as pdm
-from .contact import Geometry, contact_forces, contact_forces_at, geometry, normal_force_at
+from .contact import (
+    Geometry,
+    contact_forces,
+    contact_forces_at,
+    geometry,
+    normal_force_at,
+    weight_normal_force_at,
+)
 from .model import State
 from .springs import elastic_loads, node_from_springs, spring_loads
 
 __all__ = ["Top", "Lagged", "Forces", "lagged", "net_forces", "local_jacobian", "string_rates",
-           "vector_field", "step_extras", "finish_step"]
+           "vector_field", "step_extras", "finish_step", "fluid_drag", "fluid_forces"]
 
 
 class Top(NamedTuple):
@@ -52,12 +65,15 @@ class Top(NamedTuple):
 
 class Lagged(NamedTuple):
     """Quantities evaluated at a given position and held over the velocities: the contact
-    geometry (friction coefficients by depth), gravity along the axis [N] and the soft-string
-    normal force [N] of each element."""
+    geometry (friction coefficients by depth), gravity along the axis [N] and the contact
+    normal force [N] of each element; with a fluid, the pump flow [m³/s] and each element's
+    hole diameter [m] (casing ID or open hole by depth)."""
 
     geo: Geometry
     gravity: jnp.ndarray
     normal_force: jnp.ndarray
+    flow: jnp.ndarray | float = 0.0
+    hole: jnp.ndarray | None = None
 
 
 class Forces(NamedTuple):
@@ -70,17 +86,45 @@ class Forces(NamedTuple):
     cut: jnp.ndarray  # depth of cut per blade d [m]
 
 
-def lagged(model, block, u, s, v_bit, w_bit) -> Lagged:
+def lagged(model, block, u, s, v_bit, w_bit, flow=0.0) -> Lagged:
     """Gravity and normal force at block travel ``block`` and displacements ``u``; ``s`` the
-    rock surface and the bit's velocities give the elastic WOB at the bottom of the string.
-    Friction coefficients jump at the shoe: they carry no depth derivative (gravity and the
-    normal force carry theirs)."""
+    rock surface and the bit's velocities give the elastic WOB at the bottom of the string;
+    ``flow`` [m³/s] the pump flow (used with a fluid; the implicit step passes its end value).
+    Friction coefficients and the hole diameter jump at the shoe: they carry no depth
+    derivative (gravity and the normal force carry theirs)."""
     geo = geometry(model, block, jax.lax.stop_gradient(u))
-    t_el, _ = elastic_loads(model, u, jnp.zeros_like(u))
-    _, _, d, k_wob = bitlaw.bit_forces(model, s, model.bit_depth(block, u), v_bit, w_bit)
-    fn = normal_force_at(model, block, u, t_el, k_wob * d)
-    gravity = model.weight * model.tangent(model.element_md(block, u))[:, 2]
-    return Lagged(geo, gravity, fn)
+    if model.normal_force_law == "weight_only":
+        fn = weight_normal_force_at(model, block, u)
+    else:
+        t_el, _ = elastic_loads(model, u, jnp.zeros_like(u))
+        _, _, d, k_wob = bitlaw.bit_forces(model, s, model.bit_depth(block, u), v_bit, w_bit)
+        fn = normal_force_at(model, block, u, t_el, k_wob * d)
+    if model.axial_gravity:
+        gravity = model.weight * model.tangent(model.element_md(block, u))[:, 2]
+    else:
+        gravity = jnp.zeros(model.n)
+    if model.fluid is None:
+        return Lagged(geo, gravity, fn)
+    hole = model.hole_at(model.element_md(block, jax.lax.stop_gradient(u)))
+    return Lagged(geo, gravity, fn, jnp.asarray(flow, float), hole)
+
+
+def fluid_drag(model, lag: Lagged, v):
+    """The annular fluid's axial force on each element [N] (down positive) at velocities ``v``
+    [m/s] and the lagged pump flow and hole diameters (:func:`jaxdrill.hydraulics.
+    element_fluid_drag`, body and tool joints); elementwise in v."""
+    fl = model.fluid
+    h = fl.hydraulics
+    return hyd.element_fluid_drag(v, lag.flow, fl.od, fl.od_tj, fl.tj_share, lag.hole,
+                                  model.length, h.annulus_fluid, h.v_reg)
+
+
+def fluid_forces(model, lag: Lagged, v):
+    """:func:`fluid_drag` plus the jets' push up on the bit, ρ Q²/A
+    (:func:`jaxdrill.hydraulics.jet_force`) [N], down positive."""
+    h = model.fluid.hydraulics
+    jets = hyd.jet_force(lag.flow, h.tfa, h.pipe_fluid.density)
+    return fluid_drag(model, lag, v) - jets * _at_bit(model)
 
 
 def net_forces(model, q, x, top: Top, s, lag: Lagged) -> Forces:
@@ -93,6 +137,8 @@ def net_forces(model, q, x, top: Top, s, lag: Lagged) -> Forces:
     wob, tob, d, _ = bitlaw.bit_forces(model, s, model.bit_depth(top.block, u), v[-1], w[-1])
     at_bit = _at_bit(model)
     fa = fa + lag.gravity + ca + (-wob) * at_bit
+    if model.fluid is not None:
+        fa = fa + fluid_forces(model, lag, v)
     fq = fq + cq + (-tob) * at_bit
     return Forces(fa, fq, tension, torque, wob, tob, d)
 
@@ -104,11 +150,12 @@ def _at_bit(model):
 def local_jacobian(model, x, top: Top, s, lag: Lagged, bit_displacement):
     """The 2x2 diagonal blocks (N, force, velocity) of ∂(net forces)/∂(v, ω) that are
     nonlinear and local to each element (contact friction and borehole drag with the lagged
-    normal force, the bit on the last element): the implicit step's Newton matrix adds the
-    spring chain's constant part. ``bit_displacement(v_bit)``: the bit element's displacement u
-    as a function of its new velocity (the scheme's position map). A force added to
-    :func:`net_forces` that depends nonlinearly on an element's own velocity is added here
-    too (tests/test_solver.py checks this matrix against a dense Jacobian of the step)."""
+    normal force, the fluid drag, the bit on the last element): the implicit step's Newton
+    matrix adds the spring chain's constant part. ``bit_displacement(v_bit)``: the bit
+    element's displacement u as a function of its new velocity (the scheme's position map). A
+    force added to :func:`net_forces` that depends nonlinearly on an element's own velocity is
+    added here too (tests/test_block_solve.py checks this matrix against a dense Jacobian of the
+    step)."""
     geo, fn = lag.geo, lag.normal_force
     jl = jax.vmap(jax.jacfwd(lambda v, w, i: jnp.stack(
         contact_forces_at(model, geo, fn, v, w, i)), argnums=(0, 1)))(
@@ -121,7 +168,12 @@ def local_jacobian(model, x, top: Top, s, lag: Lagged, bit_displacement):
         return jnp.stack([-wob, -tob])
 
     jb = jax.jacfwd(bit, argnums=(0, 1))(x[-1, 0], x[-1, 1])
-    return jloc.at[-1].add(jnp.stack(jb, axis=-1))
+    jloc = jloc.at[-1].add(jnp.stack(jb, axis=-1))
+    if model.fluid is not None:  # elementwise in v: one JVP gives the diagonal
+        _, dd = jax.jvp(lambda vv: fluid_drag(model, lag, vv), (x[:, 0],),
+                        (jnp.ones(model.n),))
+        jloc = jloc.at[:, 0, 0].add(dd)
+    return jloc
 
 
 def string_rates(model, y: State, top: Top, w_ref, flow) -> tuple[State, Forces]:
@@ -133,7 +185,7 @@ def string_rates(model, y: State, top: Top, w_ref, flow) -> tuple[State, Forces]
     if model.motor is not None:
         w_m, _ = pdm.motor_state(model, y, flow)
         top = top._replace(offsets=top.offsets + ((model.motor.index, y.motor, w_m),))
-    lag = lagged(model, top.block, y.u, y.s, y.v[-1], y.w[-1])
+    lag = lagged(model, top.block, y.u, y.s, y.v[-1], y.w[-1], flow)
     f = net_forces(model, (y.u, y.phi), (y.v, y.w), top, y.s, lag)
     xb = model.bit_depth(top.block, y.u)
     rates = State(u=y.v - top.v, phi=y.w - w_ref, v=f.axial / model.mass,

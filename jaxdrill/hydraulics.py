@@ -461,15 +461,18 @@ def _annulus_gradient(h: Hydraulics, od, hole, q, v_down):
 def annulus_losses(h: Hydraulics, fp: FlowPath, q, v_down=0.0):
     """Frictional pressure change over each annulus interval [Pa] (bottom minus top, positive
     for effective flow up) with ``q`` [m³/s] through the string and the string moving down at
-    ``v_down`` [m/s]; tool joints over their share of the length."""
+    ``v_down`` [m/s] (one value, or one per interval); tool joints over their share of the
+    length."""
     return _section_gradient(h, fp.od, fp.od_tj, fp.tj_share, fp.hole, q, v_down) * fp.length
 
 
 def _section_gradient(h, od, od_tj, share, hole, q, v_down):
-    """Length-weighted annular gradient of body and tool joints (one stacked evaluation)."""
+    """Length-weighted annular gradient of body and tool joints (one stacked evaluation);
+    ``v_down`` one velocity or one per interval."""
     n = od.shape[0]
+    v2 = jnp.broadcast_to(_arr(v_down), od.shape)
     g = _annulus_gradient(h, jnp.concatenate([od, od_tj]), jnp.concatenate([hole, hole]), q,
-                          v_down)
+                          jnp.concatenate([v2, v2]))
     return g[:n] + share * (g[n:] - g[:n])
 
 

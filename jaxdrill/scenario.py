@@ -12,8 +12,10 @@ Sections: ``[scenario]``, ``[run]``, ``[well]`` (+ ``[well.survey]``), ``[rig]``
 (+ ``[rock.formation]``), ``[motor]`` (a mud motor: its datasheet; the string then holds one
 ``kind = "motor"`` component, the stator housing, and the rotor / bit box below it), ``[[phase]]``
 or ``[drive]`` (a measured drive log), ``[hydraulics]`` (mud rheology, flow, nozzles, pore and
-fracture limits: :mod:`jaxdrill.hydraulics`, ``jaxdrill hydraulics``). Phase pump flows are
-checked against the motor's datasheet flow range.
+fracture limits: :mod:`jaxdrill.hydraulics`, ``jaxdrill hydraulics``; unless
+``in_simulation = false`` also the fluid of the simulation: drag, jets and standpipe pressure,
+``build_model(hydraulics=...)``). Phase pump flows are checked against the motor's datasheet
+flow range; without a motor they need a ``[hydraulics]`` section.
 """
 
 from __future__ import annotations
@@ -24,13 +26,23 @@ from pathlib import Path
 
 import numpy as np
 
+from . import bit as bitlaw
 from . import config, units
 from .bit import Formation
 from .config import ConfigError, Field
 from .drive import OPERATIONS, Drive, Phase, from_log, from_phases
 from .hydraulics import FANN_SPEEDS, TOOL_JOINT_SHARE, HydraulicsConfig
-from .materials import DEFAULT_MUD_DENSITY
-from .model import Model, ModelValueError, Well, build_model
+from .materials import DEFAULT_MUD_DENSITY, Steel
+from .model import (
+    C_BH_SPLITS,
+    NORMAL_FORCE_LAWS,
+    STARTS,
+    Model,
+    ModelValueError,
+    Well,
+    build_model,
+    place,
+)
 from .motor import MotorSpec
 from .rheology import MODELS
 from .string import KINDS, Bit, Component, DrillString
@@ -61,6 +73,12 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
         Field("hole_depth", "length", "hole MD at t = 0; default: the bit depth (bit touching "
               "bottom). Deeper than the bit: bit off bottom", check=">0"),
         Field("wob0", "force", "initial weight on bit of the static equilibrium", 0.0, ">=0"),
+        Field("start", "str", "state at t = 0: equilibrium (static, hanging or on bottom with "
+              "wob0) or zero_displacement (at rest, unstretched: the seed code's start)",
+              "equilibrium", choices=STARTS),
+        Field("axial_gravity", "bool", "weight along the string axis; false drops it (the "
+              "seed code's axial equation, for parity runs only: no weight in the hookload)",
+              True),
     ),
     "rig": (
         Field("block_weight", "force", "travelling-block weight added to the hookload", 0.0,
@@ -113,6 +131,10 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
               "(e.g. yield_strength_ksi = 110)", check=">0"),
         Field("makeup_torque", "torque", "tool-joint make-up torque (torque limit of the plan); "
               "default: estimated from the tube", check=">0"),
+        Field("youngs_modulus", "pressure", "Young's modulus E (axial stiffness, EI); default "
+              "steel 210 GPa", check=">0", aliases=("E",)),
+        Field("shear_modulus", "pressure", "shear modulus G (torsional stiffness); default "
+              "steel 79.3 GPa", check=">0", aliases=("G",)),
     ),
     "bit": (
         Field("diameter", "length", "bit diameter", check=">0"),
@@ -133,6 +155,9 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
               ">0"),
         Field("v_reg", "velocity", "regularisation width of the friction law near zero speed",
               1e-3, ">0"),
+        Field("normal_force", "str", "contact normal force: soft_string (tension and weight) or "
+              "weight_only (the seed code's B_f m g sin I)", "soft_string",
+              choices=NORMAL_FORCE_LAWS),
     ),
     "damping": (
         Field("c_bh_total", "damping", "total tangential borehole damping, shared by kind",
@@ -141,6 +166,10 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
               "seed's ROP/RPM ratio", check=">=0"),
         Field("rayleigh_beta", "time", "structural damping c = beta k of every spring", 2e-3,
               ">=0"),
+        Field("c_bh_split", "str", "borehole damping per element: by_kind (c_bh_total shared "
+              "by component kind) or per_length (c_bh_total / L on every element at the drill "
+              "pipe's radius, and the seed's axial c_a / L: the seed code's)", "by_kind",
+              choices=C_BH_SPLITS),
     ),
     "rock": (
         Field("ccs", "pressure", "confined compressive strength of a homogeneous rock", 20e6,
@@ -149,8 +178,14 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
               check=">0"),
         Field("k_tq", "force", "cutting TOB per depth of cut [N m/m = N], given directly (with "
               "k_wob)", check=">0"),
-        Field("mu_rock", "str", "CCS-to-rock-friction correlation", "linear",
-              choices=("linear", "loglinear")),
+        Field("mu_rock", "str", "CCS-to-rock-friction correlation (seed_log: the seed code's "
+              "-0.349 ln(CCS[ksi]) + 2.0436)", "linear", choices=tuple(bitlaw.MU_ROCK_LAWS)),
+        Field("wob_ss", "force", "steady-state reference WOB of the CCS correlations",
+              bitlaw.WOB_SS, ">0"),
+        Field("rop_ss", "velocity", "steady-state reference ROP of the CCS correlations (and of "
+              "the default axial borehole damping)", bitlaw.ROP_SS, ">0"),
+        Field("rpm_ss", "number", "steady-state reference rotary speed [rev/min] of the CCS "
+              "correlations (and of the default axial borehole damping)", bitlaw.RPM_SS, ">0"),
         Field("c_bit", "damping", "bit axial damping while in contact", 0.0, ">=0"),
         Field("doc_width", "length", "regularisation width of the depth of cut", 1e-6, ">0"),
         Field("omega_width", "angular_velocity", "regularisation width of the bit speed", 1e-2,
@@ -255,6 +290,9 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
               "fluid drag", 30.0, ">0"),
         Field("motor_torque", "torque", "mud-motor torque for its differential pressure in the "
               "standpipe pressure (needs a [motor])", 0.0, ">=0"),
+        Field("in_simulation", "bool", "use the fluid in `jaxdrill simulate`: drag on every "
+              "element and the jets at the bit at the phases' pump flow, standpipe pressure "
+              "from the losses; false: only `jaxdrill hydraulics` reads the section", True),
     ),
     "drive": (
         Field("log", "str", "CSV relative to the TOML file: time_<unit>, rotary_speed_<unit> "
@@ -295,7 +333,9 @@ _MODEL_FIELDS = {
     "omega_width": "rock.omega_width", "c_bh_tangential": "damping.c_bh_total",
     "c_bh_axial": "damping.c_bh_axial_total", "c_axial": "damping.rayleigh_beta",
     "c_torsion": "damping.rayleigh_beta", "block_weight": "rig.block_weight",
-    "weight": "well.mud_density",
+    "weight": "well.mud_density", "hole_diameter": "well.hole_diameter",
+    "casing_id": "well.casing_id", "bending_stiffness": "string.component",
+    "buckling_weight": "well.mud_density", "buckling_od": "string.component",
 }
 
 
@@ -427,11 +467,14 @@ def _component(tbl: dict, path: str) -> Component:
     if p["kind"] == "stabiliser" and p["contact_od"] is None:
         raise ScenarioError(f"{path}.blade_od: a stabiliser needs its blade OD "
                             "(blade_od_in = ...)")
+    steel = Steel()
+    material = Steel(steel.E if p["youngs_modulus"] is None else p["youngs_modulus"],
+                     steel.G if p["shear_modulus"] is None else p["shear_modulus"], steel.rho)
     return _reraise(path, Component, p["kind"], p["length"], p["od"], p["id"],
                     p["tool_joint_od"], p["mass_per_length"], contact_od=p["contact_od"],
                     n_elements=p["n_elements"], mu_s=p["mu_s"], mu_k=p["mu_k"], name=p["name"],
                     grade=p["grade"], yield_strength=p["yield_strength"],
-                    makeup_torque=p["makeup_torque"])
+                    makeup_torque=p["makeup_torque"], material=material)
 
 
 def _phases(lst, path="phase") -> tuple[Phase, ...]:
@@ -460,9 +503,10 @@ def _phases(lst, path="phase") -> tuple[Phase, ...]:
     return tuple(out)
 
 
-def _motor(data: dict, string: DrillString, phases) -> tuple:
+def _motor(data: dict, string: DrillString, phases, fluid: bool = False) -> tuple:
     """(MotorSpec or None, spp coefficient [Pa s²/m⁶]) from [motor], checked against the string
-    (one ``motor`` component with something below it) and the phases' pump flows."""
+    (one ``motor`` component with something below it) and the phases' pump flows (without a
+    motor allowed only with a fluid in the simulation, ``fluid``)."""
     comps = string.components
     at = [i for i, c in enumerate(comps) if c.kind == "motor"]
     flows = [(i, p) for i, p in enumerate(phases) if p.flow > 0]
@@ -472,10 +516,12 @@ def _motor(data: dict, string: DrillString, phases) -> tuple:
                                 "[motor] section (rev_per_gal, flow_range_gpm, "
                                 "max_differential_pressure_psi, stall_torque_ft_lbf); or use "
                                 "kind = \"collar\"")
-        if flows:
+        if flows and not fluid:
             i, _ = flows[0]
             raise ScenarioError(f"phase[{i}].flow: a pump flow needs a mud motor in the string "
-                                "(a [motor] section and a kind = \"motor\" component)")
+                                "(a [motor] section and a kind = \"motor\" component) or a "
+                                "[hydraulics] section (the fluid's drag, jets and standpipe "
+                                "pressure)")
         return None, 0.0
     m = parse_table(data["motor"], "motor", "motor")
     for k in ("rev_per_gal", "max_differential_pressure", "stall_torque"):
@@ -543,7 +589,7 @@ def _drive_log(tbl, base: Path) -> Drive:
 @dataclass(frozen=True)
 class RunOptions:
     """[run] in SI: duration [s], dt [s], save_every [s], hole_depth [m] or None, wob0 [N],
-    element_length [m] or None."""
+    element_length [m] or None, start (:data:`jaxdrill.model.STARTS`)."""
 
     duration: float
     dt: float = 5e-3
@@ -551,6 +597,7 @@ class RunOptions:
     hole_depth: float | None = None
     wob0: float = 0.0
     element_length: float | None = None
+    start: str = "equilibrium"
 
 
 @dataclass
@@ -575,7 +622,10 @@ class Scenario:
         """``jaxdrill.simulate`` with this scenario's options (``dt`` overrides [run].dt)."""
         from .simulate import simulate
 
-        return simulate(self.model, self.drive, self.run.duration,
+        model = self.model
+        if self.run.start != "equilibrium" and "y0" not in kw:
+            model, kw["y0"] = place(model, self.run.hole_depth, self.run.wob0, self.run.start)
+        return simulate(model, self.drive, self.run.duration,
                         dt=self.run.dt if dt is None else dt, save_every=self.run.save_every,
                         hole_depth=self.run.hole_depth, wob0=self.run.wob0, progress=progress,
                         **kw)
@@ -652,7 +702,8 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
     rock_t = data.get("rock", {})
     rk = parse_table(rock_t, "rock", "rock")
     kw = dict(mu_rock=rk["mu_rock"], c_bit=rk["c_bit"], doc_width=rk["doc_width"],
-              omega_width=rk["omega_width"])
+              omega_width=rk["omega_width"], wob_ss=rk["wob_ss"], rop_ss=rk["rop_ss"],
+              rpm_ss=rk["rpm_ss"])
     given_ccs = _key_for({k: v for k, v in rock_t.items() if k != "formation"}, "rock",
                          "ccs") is not None
     if (rk["k_wob"] is None) != (rk["k_tq"] is None):
@@ -687,31 +738,46 @@ def parse_scenario(data: dict, base=".", path=None) -> Scenario:
                             "(operation, duration_s, ...) or a [drive] log")
 
     kw.update(surface_cells=bit["surface_cells"], blade_angles=bit["blade_angles"])
-    spec, spp_k = _motor(data, string, phases)
+    hyd, hp = None, None
+    if "hydraulics" in data:
+        hp = parse_table(data["hydraulics"], "hydraulics", "hydraulics")
+        hyd = _reraise("hydraulics", HydraulicsConfig.from_table, hp)
+    fluid_on = hyd is not None and hp["in_simulation"]
+    spec, spp_k = _motor(data, string, phases, fluid=fluid_on)
     if spec is not None:
         kw.update(motor=spec, spp_coefficient=spp_k)
+    if fluid_on:
+        if spp_k > 0:
+            raise ScenarioError("motor.spp_coefficient: with a [hydraulics] section the "
+                                "standpipe pressure comes from the circulating losses; drop "
+                                "spp_coefficient, or set hydraulics.in_simulation = false")
+        kw.update(hydraulics=_reraise("hydraulics", hyd.system, well.mud_density),
+                  tool_joint_share=hyd.tool_joint_share)
     model = _build_model(string, well, element_length=run["element_length"],
                      bit_depth=run["bit_depth"], mu_s_cased=fr["mu_s_cased"],
                      mu_k_cased=fr["mu_k_cased"], mu_s_open=fr["mu_s_open"],
                      mu_k_open=fr["mu_k_open"], v_stribeck=fr["v_stribeck"], v_reg=fr["v_reg"],
+                     normal_force=fr["normal_force"], c_bh_split=dm["c_bh_split"],
                      c_bh_total=dm["c_bh_total"], c_bh_axial_total=dm["c_bh_axial_total"],
-                     rayleigh_beta=dm["rayleigh_beta"], block_weight=rig["block_weight"], **kw)
+                     rayleigh_beta=dm["rayleigh_beta"], block_weight=rig["block_weight"],
+                     axial_gravity=run["axial_gravity"], **kw)
     bit_depth = run["bit_depth"] if run["bit_depth"] is not None else string.length
     if run["hole_depth"] is not None and run["hole_depth"] < bit_depth - 1e-9:
         raise ScenarioError(f"run.hole_depth: {run['hole_depth']:.2f} m is above the bit "
                             f"({bit_depth:.2f} m); give hole_depth >= bit depth, or wob0 for a "
                             "bit on bottom")
+    if run["start"] == "zero_displacement" and run["wob0"] > 0:
+        raise ScenarioError("run.wob0: a zero_displacement start has no WOB; drop wob0 or use "
+                            "start = \"equilibrium\"")
     opts = RunOptions(duration=run["duration"] or default_t, dt=run["dt"],
                       save_every=run["save_every"], hole_depth=run["hole_depth"],
-                      wob0=run["wob0"], element_length=run["element_length"])
+                      wob0=run["wob0"], element_length=run["element_length"],
+                      start=run["start"])
     if opts.dt > opts.save_every:
         raise ScenarioError(f"run.dt: the step ({opts.dt} s) must not exceed save_every "
                             f"({opts.save_every} s)")
     name = meta["name"] or (Path(path).stem if path else "scenario")
-    hyd = None
-    if "hydraulics" in data:
-        hp = parse_table(data["hydraulics"], "hydraulics", "hydraulics")
-        hyd = _reraise("hydraulics", HydraulicsConfig.from_table, hp)
+    if hyd is not None:
         if hyd.motor_torque > 0 and spec is None:
             raise ScenarioError("hydraulics.motor_torque: needs a [motor] section (the motor's "
                                 "differential pressure comes from its datasheet)")

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .channels import CHANNELS, column_name, surface_channels
+from .channels import CHANNELS, column_name, surface_channels, warn_if_buckled
 from .drive import Drive
 from .forces import vector_field
 from .model import Model, State, place
@@ -44,7 +44,10 @@ class Result(eqx.Module):
     Surface: hookload, surface_torque, top_drive_speed, block_position, block_velocity.
     Downhole: bit_depth, hole_depth, wob, tob, doc, bit_speed, bit_velocity, rop.
     Per element (time x element): element_velocity, element_speed, element_tension,
-    element_torque, element_md.
+    element_torque, element_md, element_normal_force, element_friction_force,
+    element_friction_torque, element_buckling, element_compression_ratio
+    (:data:`jaxdrill.channels.CHANNELS`). A run in which an element's compression exceeds its
+    critical sinusoidal load warns (:func:`jaxdrill.channels.warn_if_buckled`).
     """
 
     ts: jnp.ndarray
@@ -163,6 +166,7 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
                  stats={"num_steps": sol.stats["num_steps"]})
     if throw:
         res = _raise_if_failed(res)
+    warn_if_buckled(res)  # an element compressed above its critical sinusoidal load
     return res
 
 

@@ -258,7 +258,7 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
     x0 = jnp.stack([ys.v, ys.w], axis=-1)
     z0 = jnp.stack([jnp.asarray(e.z0, float) for e in extras]) if n_ext else jnp.zeros(0)
     u_p, _ = mid(x0)
-    lag = forces.lagged(model, bm, u_p, ys.s, ys.v[-1], ys.w[-1])
+    lag = forces.lagged(model, bm, u_p, ys.s, ys.v[-1], ys.w[-1], flow=ds.flow1)
 
     def top(z):
         return forces.Top(bm, v_blk1, w_top, tuple(

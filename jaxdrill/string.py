@@ -10,7 +10,9 @@ Choices, with sources:
   writes 1/4 m (Do² + Di²), twice the tube value; we use the textbook value.
 - Drill-pipe contact diameter with tool joints D_eq = (27 D + 3 D_tj) / 30 (seed 000, after
   Cayeux SPE-199678-MS: a 30 ft joint with about 3 ft of tool joint).
-- Steel E = 210 GPa, G = 79.3 GPa, ρ = 7840 kg/m³ (seed 000).
+- Steel E = 210 GPa, G = 79.3 GPa, ρ = 7840 kg/m³ (seed 000) by default; each component's
+  ``material`` (:class:`jaxdrill.materials.Steel`: E, G, ρ) may differ (another alloy, or the
+  seed workbook's E and G for a parity run: :func:`Component.with_moduli`).
 - Strength: an API grade (E, X, G, S; :data:`jaxdrill.limits.GRADES`) or a yield strength, and
   the tool-joint make-up torque, for the limits of the torque-and-drag plan
   (:mod:`jaxdrill.tnd_plan`); the dynamic model does not use them.
@@ -53,6 +55,9 @@ class Component:
         mu_s, mu_k: friction coefficient overrides for this component (low-friction stabiliser,
             lubricant trial); ``None`` uses the hole's cased / open-hole values.
         name: a label for tables and plots.
+        material: E, G [Pa] and density ρ [kg/m³] (:class:`jaxdrill.materials.Steel`, default
+            steel); E and G set the axial and torsional stiffness and EI (buckling), ρ the mass
+            when ``mass_per_length`` is not given.
         grade: API drill-pipe grade, one of ``E``, ``X``, ``G``, ``S`` (``E-75`` ... ``S-135``
             accepted); ``None``: not given.
         yield_strength: minimum yield strength [Pa] instead of a grade (another steel).
@@ -112,6 +117,20 @@ class Component:
             _positive(f"{label}.yield_strength", self.yield_strength)
         if self.makeup_torque is not None:
             _positive(f"{label}.makeup_torque", self.makeup_torque)
+        if not isinstance(self.material, Steel):
+            raise ValueError(f"{label}.material must be a jaxdrill.materials.Steel(E, G, rho)")
+        _positive(f"{label}.youngs_modulus (E)", self.material.E)
+        _positive(f"{label}.shear_modulus (G)", self.material.G)
+        _positive(f"{label}.material.rho", self.material.rho)
+
+    def with_moduli(self, E=None, G=None) -> Component:
+        """This component with Young's modulus ``E`` and shear modulus ``G`` [Pa] (None keeps
+        the current value)."""
+        from dataclasses import replace
+
+        m = self.material
+        return replace(self, material=Steel(m.E if E is None else float(E),
+                                            m.G if G is None else float(G), m.rho))
 
     # -- derived section properties --------------------------------------------------------
     @property

@@ -37,12 +37,15 @@ def _params():
 def test_channels_equal_the_stored_reference(name):
     ref = np.load(DATA / f"{name}.npz", allow_pickle=False)
     res = CASES[name]()
-    assert set(res.channels) == set(ref.files) - {"ts"}
+    stored = set(ref.files) - {"ts"}
+    # every stored channel is still there (channels added since, e.g. element_normal_force, are
+    # not in the references and not compared)
+    assert stored <= set(res.channels), stored - set(res.channels)
     ts = ref["ts"]
     np.testing.assert_array_equal(np.asarray(res.ts), ts)
     keep = ts <= UNTIL.get(name, np.inf)
-    for k, v in res.channels.items():
-        a, b = np.asarray(v)[keep], ref[k][keep]
+    for k in sorted(stored):
+        a, b = np.asarray(res.channels[k])[keep], ref[k][keep]
         scale = max(float(np.max(np.abs(b))), 1e-300)
         err = float(np.max(np.abs(a - b))) / scale
         assert err <= RTOL, f"{name}.{k}: max deviation {err:.2e} of max |ref| = {scale:.4g}"
