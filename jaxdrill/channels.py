@@ -191,10 +191,13 @@ def warn_if_buckled(result, stacklevel: int = 2) -> bool:
     ti, ei = np.argwhere(state >= 1)[0]
     ratio = result.channels.get("element_compression_ratio")
     how = "" if ratio is None else f" ({float(np.asarray(ratio)[ti, ei]):.2f} x F_sin)"
+    md = result.channels.get("element_md")
+    where = "" if md is None else f" at md {float(np.asarray(md)[ti, ei]):.0f} m"
     n_el = int(np.any(state >= 1, axis=0).sum())
     helical = ", some helically" if np.any(state >= 2) else ""
-    warnings.warn(f"buckling: element {ei + 1} is compressed above its critical sinusoidal load"
-                  f"{how} at t = {float(np.asarray(result.ts)[ti]):.2f} s; {n_el} element(s) "
+    t = float(np.asarray(result.ts)[ti])
+    warnings.warn(f"buckling: element {ei + 1}{where} is compressed above its critical "
+                  f"sinusoidal load{how} at t = {t:.2f} s; {n_el} element(s) "
                   f"buckle during the run{helical} (channels element_buckling, "
                   "element_compression_ratio; jaxdrill.buckling)", stacklevel=stacklevel + 1)
     return True

@@ -294,10 +294,14 @@ def fluid_drag_force(v, q, od, hole_diameter, length, fluid: Fluid, v_reg=V_REG)
 def element_fluid_drag(v, q, od, od_tool_joint, tool_joint_share, hole_diameter, length,
                        fluid: Fluid, v_reg=V_REG):
     """:func:`fluid_drag_force` of an element whose ``tool_joint_share`` of the length has the
-    tool-joint OD (0 for collars, motors, ...) [N], down positive."""
-    body = fluid_drag_force(v, q, od, hole_diameter, length, fluid, v_reg)
-    tj = fluid_drag_force(v, q, od_tool_joint, hole_diameter, length, fluid, v_reg)
-    return body + tool_joint_share * (tj - body)
+    tool-joint OD (0 for collars, motors, ...) [N], down positive. Body and tool joints in one
+    stacked evaluation (half the traced program of two calls)."""
+    v, q, od, od_tj, d_h, length = jnp.broadcast_arrays(*(_arr(x) for x in (
+        v, q, od, od_tool_joint, hole_diameter, length)))
+    two = lambda x: jnp.stack([x, x])  # noqa: E731
+    f = fluid_drag_force(two(v), two(q), jnp.stack([od, od_tj]), two(d_h), two(length), fluid,
+                         v_reg)
+    return f[0] + tool_joint_share * (f[1] - f[0])
 
 
 # -- the circulating system -------------------------------------------------------------------

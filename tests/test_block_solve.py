@@ -135,25 +135,34 @@ def test_normal_force_derivative_matches_the_plain_formula():
     assert abs(float(t[i])) > 1e-4 * float(ours(*args)[i])
 
 
-@pytest.mark.parametrize("on_bottom", [True, False])
-def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom):
+@pytest.mark.parametrize("on_bottom, fluid", [(True, False), (False, False), (True, True)])
+def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom, fluid):
     """The implicit step's block-tridiagonal Newton matrix (the spring chain's constant part plus
     jaxdrill.forces.local_jacobian) equals jax.jacfwd of the step's residual (the force balance
-    jaxdrill.forces.net_forces) at a random sliding state, drilling and off bottom: the solver's
-    "exact Jacobian" claim, and the check that a force added to net_forces is also in
-    local_jacobian. (The lagged normal force is held in both, so the match is to roundoff.)"""
+    jaxdrill.forces.net_forces) at a random sliding state, drilling and off bottom, and with the
+    fluid drag on (a power-law mud, pumps on: the drag depends nonlinearly on each element's own
+    velocity): the solver's "exact Jacobian" claim, and the check that a force added to
+    net_forces is also in local_jacobian. (The lagged normal force is held in both, so the match
+    is to roundoff.)"""
     from jaxdrill.coupling import sample_drive
     from jaxdrill.examples import hebron_like
+    from jaxdrill.hydraulics import Hydraulics
+    from jaxdrill.rheology import Fluid
     from jaxdrill.solver import _system
 
-    model, y0 = jd.place(hebron_like(n_dp=3), hole_depth=None if on_bottom else 2700.0)
+    kw = {}
+    if fluid:
+        kw = dict(hydraulics=Hydraulics.single(Fluid.power_law(0.6, 0.65, 1350.0), 6e-4))
+    model, y0 = jd.place(hebron_like(n_dp=3, **kw), hole_depth=None if on_bottom else 2700.0)
     rng = np.random.default_rng(3)
     y0 = y0._replace(v=jnp.asarray(rng.normal(0, 0.01, model.n)),
                      w=jnp.asarray(rng.normal(8.0, 3.0, model.n)).at[1].set(1e-4))
     if on_bottom:  # the bit 2 mm into the rock
         y0 = y0._replace(s=model.bit_depth(0.0, y0.u) - 2e-3)
-    drive = jd.drive_from_phases([jd.Phase("drill", 10.0, 0.01, 12.0)])
+    drive = jd.drive_from_phases([jd.Phase("drill", 10.0, 0.01, 12.0,
+                                           flow=0.05 if fluid else 0.0)])
     t0, t1 = jnp.asarray(1.0), jnp.asarray(1.005)
+    h_step = 0.005
     sys_ = _system(model, drive, None, t0, t1, y0, sample_drive(drive, t0, t1))
     x = sys_.x0 + jnp.asarray(rng.normal(0, 1e-3, sys_.x0.shape))
     dense = jax.jacfwd(lambda xx: sys_.residual(xx.reshape(-1, 2), sys_.z0)[0].ravel())(
@@ -169,3 +178,10 @@ def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom):
             full[2 * i:2 * i + 2, 2 * i + 2:2 * i + 4] = np.diag(upper[i])
     scale = np.max(np.abs(dense), axis=1, keepdims=True)
     np.testing.assert_allclose(full / scale, np.asarray(dense) / scale, atol=1e-12)
+    if fluid:  # the drag's own diagonal is really in the matrix (far above the tolerance)
+        from jaxdrill import forces
+
+        lag = forces.lagged(model, 0.0, y0.u, y0.s, 0.0, 0.0, 0.05)
+        _, dd = jax.jvp(lambda v: forces.fluid_drag(model, lag, v), (x[:, 0],),
+                        (jnp.ones(n),))
+        assert np.all(np.asarray(-h_step * dd) > 1e-6 * np.asarray(scale[::2, 0]))

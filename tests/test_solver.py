@@ -1,6 +1,8 @@
 """The semi-implicit solver against independent references: scipy on the same right-hand side,
 an event-based non-smooth stick-slip solution, finite differences for gradients."""
 
+from pathlib import Path
+
 import diffrax
 import equinox as eqx
 import jax
@@ -16,6 +18,8 @@ from jaxdrill.examples import hebron_like, straight_well, uniform_string
 from jaxdrill.forces import vector_field
 from jaxdrill.model import place
 from jaxdrill.units import to_si as si
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _radau(vf, channels_fn, y0, args, t_end, ts):
@@ -44,6 +48,18 @@ def _radau_case(kind):
     from jaxdrill.examples_motor import corral_canyon_like
 
     keys = ("surface_torque", "hookload", "bit_speed", "wob")
+    if kind == "fluid":  # the Hebron mud (Herschel-Bulkley), pumps on: fluid drag and jets
+        from jaxdrill.hydraulics import Hydraulics
+        from jaxdrill.scenario import load_scenario
+
+        sc = load_scenario(ROOT / "datasets" / "scenarios" / "hebron_12in_drill_trip.toml")
+        pipe, ann = sc.hydraulics.fluids(sc.well.mud_density)
+        hyd = Hydraulics(pipe, ann, sc.hydraulics.tfa, v_reg=1e-2)
+        model, y0 = place(hebron_like(n_dp=2, v_reg=1e-2, hydraulics=hyd), hole_depth=2600.1)
+        drive = jd.drive_from_phases([jd.Phase("rih_rotate", 8.0, 0.05, si(60, "rpm"), ramp=3.0,
+                                               flow=si(600, "gpm"), flow_ramp=3.0)])
+        return (model, y0, drive, None, vector_field, surface_channels,
+                keys + ("standpipe_pressure",))
     if kind == "motor":
         m0 = corral_canyon_like(v_reg=1e-2)
         model, y0 = place(m0, hole_depth=float(m0.nominal_bit_depth) + 0.1)
@@ -64,13 +80,15 @@ def _radau_case(kind):
 
 @pytest.mark.parametrize("kind", ["core", pytest.param("cells", marks=pytest.mark.slow),
                                   pytest.param("motor", marks=pytest.mark.slow),
-                                  pytest.param("control", marks=pytest.mark.slow)])
+                                  pytest.param("control", marks=pytest.mark.slow),
+                                  pytest.param("fluid", marks=pytest.mark.slow)])
 def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_first_order(kind):
     """Reference: scipy Radau, rtol 1e-10, on the vector field itself (``jaxdrill.forces.
     vector_field``, or ``jaxdrill.control.vector_field`` with a controlled top drive), which
     calls the same force balance as the implicit step. The scheme is first order (backward Euler
     in the dissipative forces): the error halves with dt. Cases: the core model, rock-surface
-    transport cells, a mud motor, a PI top drive (:func:`_radau_case`)."""
+    transport cells, a mud motor, a PI top drive, the fluid drag with pumps on
+    (:func:`_radau_case`)."""
     model, y0, drive, ctl, vf, chan, keys = _radau_case(kind)
     ts = np.arange(0.0, 8.0001, 0.5)
     ref = _radau(vf, chan, y0, (model, drive, ctl), 8.0, ts)
