@@ -294,10 +294,14 @@ def fluid_drag_force(v, q, od, hole_diameter, length, fluid: Fluid, v_reg=V_REG)
 def element_fluid_drag(v, q, od, od_tool_joint, tool_joint_share, hole_diameter, length,
                        fluid: Fluid, v_reg=V_REG):
     """:func:`fluid_drag_force` of an element whose ``tool_joint_share`` of the length has the
-    tool-joint OD (0 for collars, motors, ...) [N], down positive."""
-    body = fluid_drag_force(v, q, od, hole_diameter, length, fluid, v_reg)
-    tj = fluid_drag_force(v, q, od_tool_joint, hole_diameter, length, fluid, v_reg)
-    return body + tool_joint_share * (tj - body)
+    tool-joint OD (0 for collars, motors, ...) [N], down positive. Body and tool joints in one
+    stacked evaluation (half the traced program of two calls)."""
+    v, q, od, od_tj, d_h, length = jnp.broadcast_arrays(*(_arr(x) for x in (
+        v, q, od, od_tool_joint, hole_diameter, length)))
+    two = lambda x: jnp.stack([x, x])  # noqa: E731
+    f = fluid_drag_force(two(v), two(q), jnp.stack([od, od_tj]), two(d_h), two(length), fluid,
+                         v_reg)
+    return f[0] + tool_joint_share * (f[1] - f[0])
 
 
 # -- the circulating system -------------------------------------------------------------------
@@ -461,15 +465,18 @@ def _annulus_gradient(h: Hydraulics, od, hole, q, v_down):
 def annulus_losses(h: Hydraulics, fp: FlowPath, q, v_down=0.0):
     """Frictional pressure change over each annulus interval [Pa] (bottom minus top, positive
     for effective flow up) with ``q`` [m³/s] through the string and the string moving down at
-    ``v_down`` [m/s]; tool joints over their share of the length."""
+    ``v_down`` [m/s] (one value, or one per interval); tool joints over their share of the
+    length."""
     return _section_gradient(h, fp.od, fp.od_tj, fp.tj_share, fp.hole, q, v_down) * fp.length
 
 
 def _section_gradient(h, od, od_tj, share, hole, q, v_down):
-    """Length-weighted annular gradient of body and tool joints (one stacked evaluation)."""
+    """Length-weighted annular gradient of body and tool joints (one stacked evaluation);
+    ``v_down`` one velocity or one per interval."""
     n = od.shape[0]
+    v2 = jnp.broadcast_to(_arr(v_down), od.shape)
     g = _annulus_gradient(h, jnp.concatenate([od, od_tj]), jnp.concatenate([hole, hole]), q,
-                          v_down)
+                          jnp.concatenate([v2, v2]))
     return g[:n] + share * (g[n:] - g[:n])
 
 
