@@ -36,7 +36,7 @@ from .units import to_si
 __all__ = ["mu_rock_linear", "mu_rock_loglinear", "k_wob_from_ccs", "k_tq_from_ccs",
            "bit_reaction", "Formation", "DOC_SS", "CUTTING_FRACTION", "interp_profile",
            "bit_forces", "surface_ahead", "blade_cuts", "cut_rate", "surface_rate",
-           "surface_step"]
+           "surface_step", "surface_at_stage"]
 
 CUTTING_FRACTION = 0.8
 WOB_SS = to_si(1500.0, "lbf")  # [N]
@@ -245,25 +245,47 @@ def surface_step(model, s0, xb0, xb1, w_bit, h):
         vel = (xb1 - xb0) / h
         ds = (xb0 - s0) * decay + vel * (h - decay / rate)
         return s0 + smooth_relu(ds, model.doc_width * decay)
+    return _surface_chain(model, s0, rate, h, xb1, s0[-1])
+
+
+def surface_at_stage(model, s0, xb0, w0, xb, w_bit, tau, s_hat, alpha, ahead):
+    """The rock surface at the end of an implicit stage of the second-order step
+    (:mod:`jaxdrill.solver`), t₀ + ``tau`` [s], with the bit at ``xb`` [m] and turning at
+    ``w_bit`` [rad/s] there (``xb0``, ``w0`` at t₀).
+
+    One cell: the exact step of :func:`surface_step` from ``s0`` over ``tau`` with the rate
+    held at the mean bit speed (w₀ + w)/2 (a time-varying rate frozen at its mean: second
+    order; exact in steady drilling). Transport cells: the stage equation
+    s = ŝ + alpha ṡ(s) of the chain (``s_hat`` = ŝ, :class:`jaxdrill.coupling.Stage`), a linear
+    recurrence like :func:`surface_step`'s, with the wrap-around surface ``ahead`` (the cell the
+    first blade meets) given by the caller, predicted to second order."""
+    if model.surface_cells == 1:
+        return surface_step(model, s0, xb0, xb, 0.5 * (w0 + w_bit), tau)
+    rate = model.n_blades * smooth_relu(w_bit, model.omega_width) / (2 * jnp.pi)
+    return _surface_chain(model, s_hat, rate, alpha, xb, ahead)
+
+
+def _surface_chain(model, s_old, rate, h, xb1, ahead):
+    """Backward Euler of the transport cells over ``h`` from ``s_old`` (module docstring of
+    :func:`surface_step`), the cut written into the first cell from the surface ``ahead``."""
     if model.blade_cells is None:
         ah = model.surface_cells * rate * h
-        ahead = s0[-1]
         inflow = ahead + smooth_relu(xb1 - ahead, model.doc_width)
 
-        def cell(up, s_old):
-            s_new = (s_old + ah * up) / (1.0 + ah)
+        def cell(up, s_o):
+            s_new = (s_o + ah * up) / (1.0 + ah)
             return s_new, s_new
 
-        _, s1 = jax.lax.scan(cell, inflow, s0)
+        _, s1 = jax.lax.scan(cell, inflow, s_old)
         return s1
     ah = model.surface_cells * rate / model.n_blades * h
     is_blade = jnp.zeros(model.surface_cells, bool).at[jnp.asarray(model.blade_cells)].set(True)
 
     def cell(prev, c):
-        s_old, blade = c
+        s_o, blade = c
         up = jnp.where(blade, prev + smooth_relu(xb1 - prev, model.doc_width), prev)
-        s_new = (s_old + ah * up) / (1.0 + ah)
+        s_new = (s_o + ah * up) / (1.0 + ah)
         return s_new, s_new
 
-    _, s1 = jax.lax.scan(cell, s0[-1], (s0, is_blade))
+    _, s1 = jax.lax.scan(cell, ahead, (s_old, is_blade))
     return s1

@@ -90,7 +90,8 @@ from .springs import offset_torque, spring_loads
 __all__ = ["TopDrive", "Autodriller", "Control", "SurfaceState", "ControlledState",
            "MODES", "pipe_impedance", "first_torsional_mode", "plain_pi", "soft_torque",
            "z_torque", "top_drive_impedance", "reflection_coefficient", "off_bottom_hookload",
-           "vector_field", "controlled_channels", "initial_surface_state", "step_hooks"]
+           "vector_field", "controlled_channels", "initial_surface_state", "step_hooks",
+           "stage_hooks"]
 
 MODES = ("rop", "wob", "torque", "dp")
 
@@ -133,6 +134,33 @@ class TopDrive(eqx.Module):
         integral = integral0 + h * (self.ki * e - excess0 / self.antiwindup_time)
         raw = self.kp * e + integral
         return saturate(raw, self.torque_limit, self.limit_width), raw, integral
+
+    def stage_torque(self, w_set, w_td, q1, filtered_hat, integral_hat, alpha):
+        """(T_m, T_raw, I, Q_f) at the end of an implicit stage Y = Ŷ + alpha Ẏ of the
+        second-order step (:class:`jaxdrill.coupling.Stage`), every controller state at the
+        stage: the filter Q_f = (Q̂_f + a Q₁) / (1 + a), a = alpha/τ_f, and the integral with its
+        anti-windup, I = Î + alpha (K_i e − (T_raw − T_m)/T_t), which is the scalar monotone
+        equation T_raw (1 + b) − b sat(T_raw) = K_p e + Î + alpha K_i e, b = alpha/T_t, solved by
+        Newton (iterations on constants, one differentiable update: implicit-function
+        derivatives)."""
+        a = alpha / self.torque_filter
+        q_f = (filtered_hat + a * q1) / (1.0 + a)
+        e = self.speed_error(w_set, w_td, q1, q_f)
+        c = self.kp * e + integral_hat + alpha * self.ki * e
+        b = alpha / self.antiwindup_time
+
+        def g(r, c):
+            return r * (1.0 + b) - b * saturate(r, self.torque_limit, self.limit_width) - c
+
+        def newton(r, c):
+            return r - g(r, c) / jax.grad(g)(r, c)
+
+        sg = jax.lax.stop_gradient
+        r = sg(c)
+        for _ in range(4):
+            r = sg(newton(r, sg(c)))
+        raw = newton(r, c)
+        return saturate(raw, self.torque_limit, self.limit_width), raw, raw - self.kp * e, q_f
 
 
 def _const(x):
@@ -224,6 +252,10 @@ class Control(eqx.Module):
     def step_hooks(self, model, drive, t0, t1, y0, ds=None):
         """The hooks of :func:`jaxdrill.solver.semi_implicit_step` (see :func:`step_hooks`)."""
         return step_hooks(model, drive, self, t0, t1, y0, ds)
+
+    def stage_hooks(self, model, drive, t0, y0, ds, stage):
+        """The hooks of one stage of the second-order step (see :func:`stage_hooks`)."""
+        return stage_hooks(model, drive, self, t0, y0, ds, stage)
 
 
 class SurfaceState(NamedTuple):
@@ -407,6 +439,94 @@ def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState,
             v_next = ad.update(t1, h, sf.block_velocity, ds.block[3],
                                sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
         surf = SurfaceState(td_angle=delta1, td_speed=w_td1, td_integral=integral,
+                            td_excess=excess, td_torque_filtered=qf, td_torque=tm,
+                            block_position=block[1], block_velocity=v_next, wob_error=e_w,
+                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,
+                            dp_error=e_p)
+        return ControlledState(string, surf)
+
+    return StepHooks(ys, block, w_top, extras, finish)
+
+
+def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: DriveSample,
+                stage) -> StepHooks:
+    """The surface's part of one implicit stage of the second-order step
+    (:class:`jaxdrill.coupling.Stage`, ending at t₀ + tau; ``ds``: the drive over [t₀, t_j]):
+    the top drive's speed ω as the bordered unknown with its angle, speed, integral and torque
+    filter all advanced stage by stage (Y = Ŷ + alpha Ẏ, :meth:`TopDrive.stage_torque`; the
+    angle written absolute, δ + θ_set, for its hat). The autodriller stays a sampled-data loop:
+    the block moves at its held velocity over the step and the last stage updates it once
+    (as :func:`step_hooks`). The first stage's state carries only the stage-wise quantities."""
+    ys, sf = y0
+    td, ad = control.top_drive, control.autodriller
+    prev = stage.prev
+    psf = None if prev is None else prev.surface
+    t_j = t0 + stage.tau
+    alpha = stage.alpha
+    if ad is None:
+        block = ds.block
+    else:
+        b0 = sf.block_position
+        b_j = b0 + stage.tau * sf.block_velocity
+        block = (b0, b_j, b_j, sf.block_velocity)
+    v_blk = block[3]
+    da = ds.a1 - ds.a0
+    w_set = ds.w1
+
+    def hat(name):
+        return stage.hat(getattr(sf, name), None if psf is None else getattr(psf, name))
+
+    if td is None:
+        extras, w_top = (), w_set
+    else:
+        w_hat = hat("td_speed")
+        q_f_hat, i_hat = hat("td_torque_filtered"), hat("td_integral")
+        # the angle's hat, written absolute (δ + θ_set): δ₀ + KAPPA alpha ω₁ − Δθ_set
+        delta_hat = sf.td_angle - da + (0.0 if psf is None
+                                        else stage.kappa * alpha * psf.td_speed)
+
+        def torque(w_td, q1):
+            return td.stage_torque(w_set, w_td, q1, q_f_hat, i_hat, alpha)
+
+        def top_residual(w_td, q1):  # J ω̇ = T_m − Q₁ − c ω at the stage
+            tm = torque(w_td, q1)[0]
+            return td.inertia * (w_td - w_hat) - alpha * (tm - q1 - td.damping * w_td)
+
+        r0 = 1.0 / jax.lax.stop_gradient(model.contact_radius[0])
+        z0 = sf.td_speed if psf is None else psf.td_speed
+        extras = (Extra(z0=z0, spring=0, angle0=delta_hat, angle_coef=alpha,
+                        residual=top_residual, tol=(r0, r0)),)
+        w_top = jnp.zeros(())
+
+    def finish(string: State, x, z):
+        if td is None:
+            delta, w_td = sf.td_angle, w_set
+            integral, excess = sf.td_integral, sf.td_excess
+        else:
+            w_td = z[0]
+            delta = delta_hat + alpha * w_td
+            q1s = offset_torque(model, 0, delta - string.phi[0], w_td - string.w[0])
+            tm, raw, integral, qf = torque(w_td, q1s)
+            excess = raw - tm
+        if prev is None:  # first stage: the stage-wise quantities
+            zero = jnp.zeros(())
+            surf = sf._replace(td_angle=delta, td_speed=w_td, td_integral=integral,
+                               td_torque_filtered=qf if td is not None else sf.td_torque_filtered,
+                               td_excess=zero + excess)
+            return ControlledState(string, surf)
+        hl, q1 = _surface_loads(model, string, delta, v_blk, w_td)
+        if td is None:
+            tm = qf = q1
+        if ad is None:
+            v_next = ds.block[3]
+            e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
+        else:
+            e_w = ad.wob_set(t_j) - (sf.hookload_off_bottom - hl)
+            e_q = ad.torque_set(t_j) - q1
+            e_p = _dp_error(model, drive, ad, t_j, string)
+            v_next = ad.update(t_j, stage.tau, sf.block_velocity, ds.block[3],
+                               sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
+        surf = SurfaceState(td_angle=delta, td_speed=w_td, td_integral=integral,
                             td_excess=excess, td_torque_filtered=qf, td_torque=tm,
                             block_position=block[1], block_velocity=v_next, wob_error=e_w,
                             torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,

@@ -11,6 +11,9 @@ physics providers (:mod:`jaxdrill.forces` for the string and its mud motor,
   stator drives the spring below the stator) and carries its own residual equation.
 - :class:`StepHooks`: the surface's part of a step (block kinematics, the prescribed drive-side
   speed, its extras and the update of its own state).
+- :class:`Stage`: which implicit stage of the second-order step is being solved (its end time,
+  its weights and the state at the stage before it), for the physics providers that advance
+  their own states stage by stage (:func:`sample_stages` samples the drive for it).
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-__all__ = ["DriveSample", "sample_drive", "Extra", "StepHooks", "prescribed_hooks"]
+__all__ = ["DriveSample", "sample_drive", "sample_stages", "Extra", "StepHooks",
+           "prescribed_hooks", "Stage"]
 
 
 class DriveSample(NamedTuple):
@@ -43,6 +47,39 @@ def sample_drive(drive, t0, t1) -> DriveSample:
     w, a = drive.rotary_speed.sample(jnp.stack([t0, t1]))
     q = drive.flow_at(jnp.stack([t0, t1])) * jnp.ones(2)
     return DriveSample((b[0], b[1], b[2], v[1]), a[0], a[1], w[1], q[0], q[1])
+
+
+def sample_stages(drive, t0, t_stages) -> tuple:
+    """The drive over [t₀, t_j] for each stage end t_j (one knot search per schedule for all
+    stages): DriveSamples whose block mid-point entry is the block travel at t_j itself (an
+    implicit stage evaluates its forces at its end time)."""
+    ts = jnp.stack([t0, *t_stages])
+    v, b = drive.block_velocity.sample(ts)
+    w, a = drive.rotary_speed.sample(ts)
+    q = drive.flow_at(ts) * jnp.ones(ts.shape)
+    return tuple(DriveSample((b[0], b[j], b[j], v[j]), a[0], a[j], w[j], q[0], q[j])
+                 for j in range(1, ts.shape[0]))
+
+
+class Stage(NamedTuple):
+    """One implicit stage Y = Ŷ + alpha f(t₀ + tau, Y) of the two-stage SDIRK step
+    (:mod:`jaxdrill.solver`). Every stage-wise advanced quantity y (an angle, a velocity, a
+    controller state, written absolute, i.e. without the drive's own travel) has the hat
+    Ŷ = y₀ at the first stage and Ŷ = y₀ + kappa (Y₁ − y₀) at the second, Y₁ its value at the
+    first stage (``prev``: the whole state there, None at the first stage; ``prev_tau``: the
+    first stage's length). Both stages have the same alpha, and the first ends at
+    t₀ + alpha."""
+
+    tau: jnp.ndarray  # t_j − t₀ [s]
+    alpha: jnp.ndarray  # weight of the stage's own rate [s]
+    kappa: float
+    prev: object = None
+    prev_tau: jnp.ndarray | None = None
+
+    def hat(self, y0, y_prev):
+        """Ŷ of a quantity with start value ``y0`` and first-stage value ``y_prev`` (ignored at
+        the first stage)."""
+        return y0 if self.prev is None else y0 + self.kappa * (y_prev - y0)
 
 
 class Extra(NamedTuple):

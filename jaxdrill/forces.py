@@ -36,7 +36,8 @@ from .model import State
 from .springs import elastic_loads, node_from_springs, spring_loads
 
 __all__ = ["Top", "Lagged", "Forces", "lagged", "net_forces", "local_jacobian", "string_rates",
-           "vector_field", "step_extras", "finish_step"]
+           "vector_field", "step_extras", "finish_step", "stage_extras", "stage_surface",
+           "finish_stage"]
 
 
 class Top(NamedTuple):
@@ -106,7 +107,9 @@ def local_jacobian(model, x, top: Top, s, lag: Lagged, bit_displacement):
     nonlinear and local to each element (contact friction and borehole drag with the lagged
     normal force, the bit on the last element): the implicit step's Newton matrix adds the
     spring chain's constant part. ``bit_displacement(v_bit)``: the bit element's displacement u
-    as a function of its new velocity (the scheme's position map). A force added to
+    as a function of its new velocity (the scheme's position map); ``s`` the rock surface, or
+    a function ``s(u_bit, w_bit)`` where the scheme advances it with the bit (a stage of the
+    second-order step, :func:`stage_surface`). A force added to
     :func:`net_forces` that depends nonlinearly on an element's own velocity is added here
     too (tests/test_solver.py checks this matrix against a dense Jacobian of the step)."""
     geo, fn = lag.geo, lag.normal_force
@@ -116,8 +119,9 @@ def local_jacobian(model, x, top: Top, s, lag: Lagged, bit_displacement):
     jloc = jnp.stack([jl[0], jl[1]], axis=-1)
 
     def bit(vb, wb):
-        xb = model.bit_depth(top.block, jnp.reshape(bit_displacement(vb), (1,)))
-        wob, tob, _, _ = bitlaw.bit_forces(model, s, xb, vb, wb)
+        ub = bit_displacement(vb)
+        xb = model.bit_depth(top.block, jnp.reshape(ub, (1,)))
+        wob, tob, _, _ = bitlaw.bit_forces(model, s(ub, wb) if callable(s) else s, xb, vb, wb)
         return jnp.stack([-wob, -tob])
 
     jb = jax.jacfwd(bit, argnums=(0, 1))(x[-1, 0], x[-1, 1])
@@ -168,3 +172,46 @@ def finish_step(model, y0: State, u1, phi1, v1, w1, z, block0, block1, h) -> Sta
     s1 = bitlaw.surface_step(model, y0.s, xb0, xb1, w1[-1], h)
     motor = None if model.motor is None else pdm.advance(y0.motor, z[0], h)
     return State(u=u1, phi=phi1, v=v1, w=w1, s=s1, motor=motor)
+
+
+# -- the string in a stage of the second-order step (jaxdrill.coupling.Stage) ------------------
+def stage_extras(model, ds, y0: State, stage) -> tuple:
+    """Bordered unknowns of the string in an implicit stage (the mud motor's rotor speed,
+    :func:`jaxdrill.motor.stage_extra`); ``ds``: the drive over [t₀, t_j]."""
+    return () if model.motor is None else (pdm.stage_extra(model, ds, y0, stage),)
+
+
+def stage_surface(model, y0: State, stage, block0, block):
+    """The rock surface at the end of a stage as a function ``s(u_bit, w_bit)`` of the bit
+    element's displacement and speed there (:func:`jaxdrill.bit.surface_at_stage`; block
+    travel ``block0`` at t₀ and ``block`` at the stage). Transport cells: the wrap-around
+    surface is predicted from the last known rate (at t₀ for the first stage, the first stage's
+    for the second: second order)."""
+    xb0 = model.bit_depth(block0, y0.u)
+    w0 = y0.w[-1]
+    s_hat = stage.hat(y0.s, getattr(stage.prev, "s", None))
+    if model.surface_cells == 1:
+        ahead = None
+    elif stage.prev is None:
+        _, _, d0, _ = bitlaw.bit_forces(model, y0.s, xb0, y0.v[-1], w0)
+        rate0 = bitlaw.surface_rate(model, y0.s, d0, w0, xb0)
+        ahead = y0.s[-1] + stage.tau * rate0[-1]
+    else:  # from the first stage, at its rate (Y₁ − y₀)/alpha (the stages share alpha)
+        s1 = stage.prev.s[-1]
+        ahead = s1 + (stage.tau - stage.prev_tau) * (s1 - y0.s[-1]) / stage.alpha
+
+    def surface(u_bit, w_bit):
+        return bitlaw.surface_at_stage(model, y0.s, xb0, w0,
+                                       model.bit_depth(block, jnp.reshape(u_bit, (1,))),
+                                       w_bit, stage.tau, s_hat, stage.alpha, ahead)
+
+    return surface
+
+
+def finish_stage(model, y0: State, stage, u, phi, v, w, z, s) -> State:
+    """The string state at the end of a stage from its positions, velocities, rock surface and
+    this model's bordered unknowns ``z`` (:func:`stage_extras`): the motor angle
+    θ = θ̂ + alpha ω_m (:func:`jaxdrill.motor.advance`)."""
+    motor = None if model.motor is None else pdm.advance(
+        stage.hat(y0.motor, getattr(stage.prev, "motor", None)), z[0], stage.alpha)
+    return State(u=u, phi=phi, v=v, w=w, s=s, motor=motor)

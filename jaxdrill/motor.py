@@ -40,8 +40,8 @@ from .units import to_si
 
 __all__ = ["MotorSpec", "MotorParams", "motor_speed_at", "solve_motor_speed", "pumps_on",
            "rotor_speed", "differential_pressure", "stall_factor", "stalled",
-           "standpipe_pressure", "efficiency", "motor_state", "step_extra", "advance",
-           "motor_channels"]
+           "standpipe_pressure", "efficiency", "motor_state", "step_extra", "stage_extra",
+           "advance", "motor_channels"]
 
 
 @dataclass(frozen=True)
@@ -227,11 +227,25 @@ def step_extra(model, ds, y0, h) -> Extra:
     The motor angle advances by the implicit midpoint rule, θ₁ = θ₀ + h ω_m with
     ω_m = ω_r(Q₁, T(θ_mid)). Newton starts from the motor law at the start of the step (not 0:
     a start far from the root makes the bit's friction-like TOB law flip sign)."""
+    return _extra(model, ds.flow1, motor_state(model, y0, ds.flow0)[0], y0.motor, 0.5 * h)
+
+
+def stage_extra(model, ds, y0, stage) -> Extra:
+    """ω_m as the bordered unknown of an implicit stage of the second-order step
+    (:class:`jaxdrill.coupling.Stage`; ``ds``: the drive over [t₀, t_j]): the motor law at the
+    stage's flow, with the rotor angle θ = θ̂ + alpha ω_m at the stage. Newton starts from the
+    motor law at the state before the stage."""
+    before, flow = (y0, ds.flow0) if stage.prev is None else (stage.prev, ds.flow1)
+    z0 = motor_state(model, before, flow)[0]
+    return _extra(model, ds.flow1, z0, stage.hat(y0.motor, getattr(stage.prev, "motor", None)),
+                  stage.alpha)
+
+
+def _extra(model, flow1, z0, angle0, angle_coef) -> Extra:
     mp = model.motor
-    flow1 = ds.flow1
     r_min = jnp.min(jax.lax.stop_gradient(model.contact_radius))
-    return Extra(z0=motor_state(model, y0, ds.flow0)[0], spring=mp.index, angle0=y0.motor,
-                 angle_coef=0.5 * h, residual=lambda wm, t: wm - rotor_speed(flow1, t, mp),
+    return Extra(z0=z0, spring=mp.index, angle0=angle0,
+                 angle_coef=angle_coef, residual=lambda wm, t: wm - rotor_speed(flow1, t, mp),
                  tol=(1.0 / r_min, 1.0),
                  resolve=lambda q0, a: solve_motor_speed(mp, flow1, q0, a))
 

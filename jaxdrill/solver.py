@@ -64,7 +64,7 @@ import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
 from . import forces, springs
-from .coupling import DriveSample, prescribed_hooks, sample_drive
+from .coupling import DriveSample, Stage, prescribed_hooks, sample_drive, sample_stages
 
 __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
 
@@ -210,10 +210,10 @@ block_tridiagonal_solve.defjvp(_block_tridiagonal_solve_jvp, symbolic_zeros=True
 
 
 class System(NamedTuple):
-    """The implicit equation of one step: start (x0, z0), ``residual(x, z)`` -> (velocity
-    residuals (N, 2), extra residuals (k,), spring torques), the Newton ``matrix(x)`` of the
-    velocities, ``newton_update(x, z)`` -> (dx, dz), ``finish(x, z)`` -> (new state, new rock
-    surface), and the extras' tolerances."""
+    """The implicit equation of one step or stage: start (x0, z0), ``residual(x, z)`` ->
+    (velocity residuals (N, 2), extra residuals (k,), spring torques), the Newton ``matrix(x)``
+    of the velocities, ``newton_update(x, z)`` -> (dx, dz), ``finish(x, z)`` -> (new state, new
+    rock surface), and the extras' tolerances."""
 
     x0: jnp.ndarray
     z0: jnp.ndarray
@@ -224,75 +224,81 @@ class System(NamedTuple):
     tols: list
 
 
-def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
-    """The implicit equation of one step (:class:`System`). ``ds``: the drive over the step.
+class _Equation(NamedTuple):
+    """M (x − x_hat) = alpha F(q(x), x) in the velocities x (N, 2) and extras z (k,): the
+    positions ``positions(x)`` = q̂ + beta x (linear), the drive side at (block, v_block,
+    w_top) and the extras' offsets, the rock surface ``surface`` (fixed, or a function
+    s(u_bit, w_bit)), the lagged quantities ``lag``; ``bit_u_hat`` the bit element's q̂ (for
+    the Newton matrix); ``finish(x, z)`` -> (state, rock surface)."""
 
-    x (N, 2) are the new velocities (v, ω); z (k,) the bordered extra unknowns
-    (:class:`~jaxdrill.coupling.Extra`): those of the string (the mud motor's rotor speed,
-    :func:`jaxdrill.forces.step_extras`) and those the surface hooks add (a dynamic top drive's
-    speed, :mod:`jaxdrill.control`). Each is one bordered row and column on the
-    block-tridiagonal system: A Y = [−R, B] by one block-Thomas sweep with k + 1 right-hand
-    sides, then the k x k Schur complement. The forces come from
-    :func:`jaxdrill.forces.net_forces`; this function owns only the scheme."""
-    hooks = (prescribed_hooks(ds, y0) if control is None
-             else control.step_hooks(model, drive, t0, t1, y0, ds))
-    ys = hooks.string
-    h = t1 - t0
-    b0, b1, bm, v_blk1 = hooks.block
-    w_top = hooks.w_top
-    db, da = b1 - b0, ds.a1 - ds.a0
+    x_hat: jnp.ndarray
+    x_start: jnp.ndarray
+    positions: Callable
+    alpha: jnp.ndarray
+    beta: jnp.ndarray
+    bit_u_hat: jnp.ndarray
+    block: jnp.ndarray
+    v_block: jnp.ndarray
+    w_top: jnp.ndarray
+    extras: tuple
+    surface: object
+    lag: forces.Lagged
+    finish: Callable
+
+
+def _build(model, eq: _Equation) -> System:
+    """The Newton system of one implicit equation (:class:`_Equation`): residual from
+    :func:`jaxdrill.forces.net_forces`, the exact Newton matrix (spring chain's constant part
+    plus :func:`jaxdrill.forces.local_jacobian`) bordered with the extras (one block-Thomas
+    sweep with k + 1 right-hand sides, A Y = [−R, B], then the k x k Schur complement)."""
+    extras = eq.extras
+    n_ext = len(extras)
+    alpha, beta = eq.alpha, eq.beta
     m, jz = model.mass, model.inertia
     ka, kt = model.k_axial, model.k_torsion
     ca_, ct_ = model.c_axial, model.c_torsion
-    own = forces.step_extras(model, ds, ys, h)
-    extras = own + tuple(hooks.extras)
-    n_ext, n_own = len(extras), len(own)
-
-    # positions at the midpoint as functions of the unknown velocities
-    def mid(x):
-        u = ys.u + 0.25 * h * (ys.v + x[:, 0]) - 0.5 * db
-        phi = ys.phi + 0.25 * h * (ys.w + x[:, 1]) - 0.5 * da
-        return u, phi
-
-    # lagged quantities (gravity, normal force, friction coefficients) at the predicted midpoint
-    x0 = jnp.stack([ys.v, ys.w], axis=-1)
     z0 = jnp.stack([jnp.asarray(e.z0, float) for e in extras]) if n_ext else jnp.zeros(0)
-    u_p, _ = mid(x0)
-    lag = forces.lagged(model, bm, u_p, ys.s, ys.v[-1], ys.w[-1])
+    x_hat = eq.x_hat
+    positions = eq.positions
 
     def top(z):
-        return forces.Top(bm, v_blk1, w_top, tuple(
+        return forces.Top(eq.block, eq.v_block, eq.w_top, tuple(
             (e.spring, e.angle0 + e.angle_coef * z[i], z[i]) for i, e in enumerate(extras)))
 
+    def surface(q, x):
+        return eq.surface(q[0][-1], x[-1, 1]) if callable(eq.surface) else eq.surface
+
     def residual(x, z):
-        f = forces.net_forces(model, mid(x), (x[:, 0], x[:, 1]), top(z), ys.s, lag)
+        q = positions(x)
+        f = forces.net_forces(model, q, (x[:, 0], x[:, 1]), top(z), surface(q, x), eq.lag)
         v, w = x[:, 0], x[:, 1]
-        res = jnp.stack([m * (v - ys.v) - h * f.axial, jz * (w - ys.w) - h * f.torsional],
-                        axis=-1)
+        res = jnp.stack([m * (v - x_hat[:, 0]) - alpha * f.axial,
+                         jz * (w - x_hat[:, 1]) - alpha * f.torsional], axis=-1)
         if not n_ext:
             return res, jnp.zeros(0), f.torque
         rz = jnp.stack([e.residual(z[i], f.torque[e.spring]) for i, e in enumerate(extras)])
         return res, rz, f.torque
 
-    # constant parts of the Newton matrix: mass, springs (through the midpoint), dampers
+    # constant parts of the Newton matrix: mass, springs (through the positions), dampers
     def nxt(a):
         return jnp.concatenate([a[1:], jnp.zeros(1)])
 
-    diag_a = m + h * (0.25 * h * (ka + nxt(ka)) + ca_ + nxt(ca_))
-    diag_t = jz + h * (0.25 * h * (kt + nxt(kt)) + ct_ + nxt(ct_))
-    off_a = -h * (0.25 * h * ka + ca_)  # coupling of element i with i-1 (spring i)
-    off_t = -h * (0.25 * h * kt + ct_)
+    diag_a = m + alpha * (beta * (ka + nxt(ka)) + ca_ + nxt(ca_))
+    diag_t = jz + alpha * (beta * (kt + nxt(kt)) + ct_ + nxt(ct_))
+    off_a = -alpha * (beta * ka + ca_)  # coupling of element i with i-1 (spring i)
+    off_t = -alpha * (beta * kt + ct_)
     lower = jnp.stack([off_a, off_t], axis=-1)
     upper = jnp.concatenate([lower[1:], jnp.zeros((1, 2))], axis=0)
     base = jnp.zeros((model.n, 2, 2)).at[:, 0, 0].set(diag_a).at[:, 1, 1].set(diag_t)
     # the Newton matrix is a constant (its inputs are stopped: no tangent work through it); its
     # block diagonal from the elementwise local forces: one JVP per velocity component
     sg = jax.lax.stop_gradient
-    m_c, lag_c, s_c, top_c, u_c, v_c = sg((model, lag, ys.s, top(z0), ys.u[-1], ys.v[-1]))
+    m_c, lag_c, top_c, ub_c, beta_c = sg((model, eq.lag, top(z0), eq.bit_u_hat, beta))
+    s_c = eq.surface if callable(eq.surface) else sg(eq.surface)
 
     def jac_local(xs):
         return forces.local_jacobian(m_c, xs, top_c, s_c, lag_c,
-                                     lambda vb: u_c + 0.25 * h * (v_c + vb) - 0.5 * db)
+                                     lambda vb: ub_c + beta_c * vb)
 
     # bordering constants: columns ∂R/∂z (through spring s: ∂q_s/∂z = k_s c_z + c_s), the
     # pattern of the rows ∂r_z/∂x = ∂r_z/∂q_s ∂q_s/∂x (e_s = −∂q_s/∂ω_s = ∂q_s/∂ω_{s−1}), and
@@ -302,11 +308,11 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
     row_pat = jnp.zeros((n_ext, model.n, 2))
     cross = jnp.zeros((n_ext, n_ext))
     for i, e in enumerate(extras):
-        s, e_s = e.spring, kt[e.spring] * 0.25 * h + ct_[e.spring]
-        col = col.at[s, 1, i].add(-h * dq_dz[i])
+        s, e_s = e.spring, kt[e.spring] * beta + ct_[e.spring]
+        col = col.at[s, 1, i].add(-alpha * dq_dz[i])
         row_pat = row_pat.at[i, s, 1].add(-e_s)
         if s > 0:
-            col = col.at[s - 1, 1, i].add(h * dq_dz[i])
+            col = col.at[s - 1, 1, i].add(alpha * dq_dz[i])
             row_pat = row_pat.at[i, s - 1, 1].add(e_s)
         for k, f in enumerate(extras):
             if f.spring == s:
@@ -316,15 +322,15 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
     def matrix(x):
         """The Newton matrix of the velocities (diag (N, 2, 2), lower, upper (N, 2)), a
         constant: exact but for the lagged normal force and geometry."""
-        return sg(base - h * jac_local(sg(x))), sg(lower), sg(upper)
+        return sg(base - alpha * jac_local(sg(x))), sg(lower), sg(upper)
 
     def newton_update(x, z_in):
         z = z_in
         for i, e in enumerate(extras):  # exact re-solve for the given velocities (motor)
             if e.resolve is not None:
                 t_i = top(z.at[i].set(0.0))
-                _, q0 = springs.spring_loads(model, *mid(x), x[:, 0], x[:, 1], t_i.v, t_i.w,
-                                             t_i.offsets)
+                _, q0 = springs.spring_loads(model, *positions(x), x[:, 0], x[:, 1], t_i.v,
+                                             t_i.w, t_i.offsets)
                 z = z.at[i].set(e.resolve(q0[e.spring], dq_dz[i]))
         res, rz, q = residual(x, z)
         a, lo, up = matrix(x)
@@ -344,6 +350,39 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
         # dz returned as the change from the caller's z (re-solved extras included)
         return y_r - y_c @ dz, z + dz - z_in
 
+    tols = [e.tol for e in extras]
+    return System(eq.x_start, z0, residual, matrix, newton_update, eq.finish, tols)
+
+
+def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
+    """The implicit equation of one first-order step (:class:`System`, module docstring).
+    ``ds``: the drive over the step.
+
+    x (N, 2) are the new velocities (v, ω); z (k,) the bordered extra unknowns
+    (:class:`~jaxdrill.coupling.Extra`): those of the string (the mud motor's rotor speed,
+    :func:`jaxdrill.forces.step_extras`) and those the surface hooks add (a dynamic top drive's
+    speed, :mod:`jaxdrill.control`). The forces come from :func:`jaxdrill.forces.net_forces`;
+    this function owns only the scheme."""
+    hooks = (prescribed_hooks(ds, y0) if control is None
+             else control.step_hooks(model, drive, t0, t1, y0, ds))
+    ys = hooks.string
+    h = t1 - t0
+    b0, b1, bm, v_blk1 = hooks.block
+    db, da = b1 - b0, ds.a1 - ds.a0
+    own = forces.step_extras(model, ds, ys, h)
+    n_own = len(own)
+
+    # positions at the midpoint as functions of the unknown velocities
+    def mid(x):
+        u = ys.u + 0.25 * h * (ys.v + x[:, 0]) - 0.5 * db
+        phi = ys.phi + 0.25 * h * (ys.w + x[:, 1]) - 0.5 * da
+        return u, phi
+
+    # lagged quantities (gravity, normal force, friction coefficients) at the predicted midpoint
+    x0 = jnp.stack([ys.v, ys.w], axis=-1)
+    u_p, _ = mid(x0)
+    lag = forces.lagged(model, bm, u_p, ys.s, ys.v[-1], ys.w[-1])
+
     def finish(x, z):
         v1, w1 = x[:, 0], x[:, 1]
         u1 = ys.u + 0.5 * h * (ys.v + v1) - db
@@ -353,27 +392,69 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
             return y1, y1.s
         return hooks.finish(y1, x, z[n_own:]), y1.s
 
-    tols = [e.tol for e in extras]
-    return System(x0, z0, residual, matrix, newton_update, finish, tols)
+    u_hat_bit = ys.u[-1] + 0.25 * h * ys.v[-1] - 0.5 * db
+    return _build(model, _Equation(x0, x0, mid, h, 0.25 * h, u_hat_bit, bm, v_blk1, hooks.w_top,
+                                   own + tuple(hooks.extras), ys.s, lag, finish))
 
 
-def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, atol=1e-8,
-                       control=None):
-    """One step of the scheme described in the module docstring (``control``: surface
-    control, :mod:`jaxdrill.control`; y0 is then its ``ControlledState``).
+# the two-stage SDIRK of Alexander (1977): L-stable, stiffly accurate, second order
+GAMMA = 1.0 - 0.5 ** 0.5
+KAPPA = (1.0 - GAMMA) / GAMMA  # second stage's hat: y₀ + KAPPA (Y₁ − y₀)
 
-    Newton iterates in a ``lax.while_loop`` on constants (no derivative flows through the
-    iterations); the converged velocities then take one more Newton update with everything
-    differentiable. Since the Newton matrix is exact and treated as a constant, that update's
-    derivative is the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for
-    forward and reverse mode alike.
 
-    Returns (y1, err): ``err`` is the last Newton update in units of the tolerance (the step
-    converged when err <= 1; inf when the state is not finite).
-    """
-    ds = sample_drive(drive, t0, t1)
-    const = jax.lax.stop_gradient((model, drive, control, t0, t1, y0, ds))
-    x0, z0, _, _, update_c, _, tols = _system(*const)
+def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) -> System:
+    """The implicit equation of one stage of the second-order step (module docstring):
+    M (x − x̂) = alpha F(t_j, q̂ + alpha x, x), positions absolute-to-the-drive by their hats
+    (q̂ = q₀ + KAPPA alpha x₁ − drive travel to t_j at the second stage), the rock surface,
+    the motor angle and the surface-control states advanced stage by stage by their providers
+    (:func:`jaxdrill.forces.stage_surface`, :func:`jaxdrill.forces.stage_extras`,
+    :func:`jaxdrill.control.stage_hooks`). ``ds``: the drive over [t₀, t_j]."""
+    hooks = (prescribed_hooks(ds, y0) if control is None
+             else control.stage_hooks(model, drive, t0, y0, ds, stage))
+    ys = hooks.string
+    prev = stage.prev if control is None or stage.prev is None else stage.prev.string
+    st = stage._replace(prev=prev)  # the string's stage (its own state at stage 1)
+    b0, b_j, _, v_blk = hooks.block
+    db, da = b_j - b0, ds.a1 - ds.a0
+    alpha = stage.alpha
+    x0 = jnp.stack([ys.v, ys.w], axis=-1)
+    if prev is None:
+        x_hat = x_pred = x0
+        u_hat, phi_hat = ys.u - db, ys.phi - da
+    else:
+        x_pred = jnp.stack([prev.v, prev.w], axis=-1)
+        x_hat = x0 + stage.kappa * (x_pred - x0)
+        u_hat = ys.u + stage.kappa * alpha * prev.v - db
+        phi_hat = ys.phi + stage.kappa * alpha * prev.w - da
+
+    def positions(x):
+        return u_hat + alpha * x[:, 0], phi_hat + alpha * x[:, 1]
+
+    surface = forces.stage_surface(model, ys, st, b0, b_j)
+    own = forces.stage_extras(model, ds, ys, st)
+    n_own = len(own)
+    # lagged quantities at the stage's predicted positions (velocities of the stage before)
+    u_p, _ = positions(x_pred)
+    lag = forces.lagged(model, b_j, u_p, surface(u_p[-1], x_pred[-1, 1]), x_pred[-1, 0],
+                        x_pred[-1, 1])
+
+    def finish(x, z):
+        (u, phi), s = positions(x), surface(u_hat[-1] + alpha * x[-1, 0], x[-1, 1])
+        y = forces.finish_stage(model, ys, st, u, phi, x[:, 0], x[:, 1], z[:n_own], s)
+        if hooks.finish is None:
+            return y, s
+        return hooks.finish(y, x, z[n_own:]), s
+
+    return _build(model, _Equation(x_hat, x_pred, positions, alpha, alpha, u_hat[-1], b_j,
+                                   v_blk, hooks.w_top, own + tuple(hooks.extras), surface, lag,
+                                   finish))
+
+
+def _solve(build, args, model, max_iterations, rtol, atol):
+    """Newton on constants for the equation ``build(*args)``, then one differentiable update
+    (implicit-function derivatives). Returns (new state, err)."""
+    const = jax.lax.stop_gradient(args)
+    x0, z0, _, _, update_c, _, tols = build(*const)
     r = jax.lax.stop_gradient(model.contact_radius)
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
     guard = jax.lax.stop_gradient(guard)
@@ -410,13 +491,46 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
 
     _, x_star, z_star, err = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf))
     x_star, z_star = jax.lax.stop_gradient((x_star, z_star))
-    sys_ = _system(model, drive, control, t0, t1, y0, ds)
-    update, finish = sys_.newton_update, sys_.finish
-    dx, dz = update(x_star, z_star)  # differentiable, and one more (quadratic) update
+    sys_ = build(*args)
+    dx, dz = sys_.newton_update(x_star, z_star)  # differentiable, one more (quadratic) update
     x1, z1 = x_star + dx, z_star + dz
-    y1, s1 = finish(x1, z1)
+    y1, s1 = sys_.finish(x1, z1)
     finite = jnp.all(jnp.isfinite(x1)) & jnp.all(jnp.isfinite(z1)) & jnp.all(jnp.isfinite(s1))
     return y1, jnp.where(finite, err, jnp.inf)
+
+
+def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, atol=1e-8,
+                       control=None, *, order=2):
+    """One step of the scheme described in the module docstring (``control``: surface
+    control, :mod:`jaxdrill.control`; y0 is then its ``ControlledState``; ``order`` 2: the
+    two-stage SDIRK, 1: the first-order scheme).
+
+    Newton iterates in a ``lax.while_loop`` on constants (no derivative flows through the
+    iterations); the converged velocities then take one more Newton update with everything
+    differentiable. Since the Newton matrix is exact and treated as a constant, that update's
+    derivative is the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for
+    forward and reverse mode alike (stage by stage: the second stage's derivative carries the
+    first's).
+
+    Returns (y1, err): ``err`` is the largest last Newton update in units of the tolerance
+    (the step converged when err <= 1; inf when the state is not finite).
+    """
+    if order == 1:
+        ds = sample_drive(drive, t0, t1)
+        return _solve(_system, (model, drive, control, t0, t1, y0, ds), model, max_iterations,
+                      rtol, atol)
+    if order != 2:
+        raise ValueError(f"SemiImplicit: order must be 1 or 2 (got {order!r})")
+    h = t1 - t0
+    tau1 = GAMMA * h
+    ds1, ds2 = sample_stages(drive, t0, (t0 + tau1, t1))
+    st1 = Stage(tau1, GAMMA * h, KAPPA)
+    y_a, err1 = _solve(_stage_system, (model, drive, control, t0, y0, ds1, st1), model,
+                       max_iterations, rtol, atol)
+    st2 = Stage(h, GAMMA * h, KAPPA, prev=y_a, prev_tau=tau1)
+    y1, err2 = _solve(_stage_system, (model, drive, control, t0, y0, ds2, st2), model,
+                      max_iterations, rtol, atol)
+    return y1, jnp.maximum(err1, err2)
 
 
 def _unpack(args):
@@ -427,24 +541,35 @@ def _unpack(args):
 
 
 class SemiImplicit(diffrax.AbstractSolver):
-    """diffrax solver for :mod:`jaxdrill.model`: see the module docstring.
+    """diffrax solver for :mod:`jaxdrill.model`: see the module docstring. ``order`` 2 (the
+    default): the two-stage L-stable SDIRK; 1: the first-order scheme (implicit midpoint for
+    the springs, backward Euler for the dissipative forces; one implicit solve per step).
 
     Use with ``diffrax.ConstantStepSize`` (or ``StepTo``) and ``args = (model, drive,
     control)``: ``control`` None for a prescribed drive, or a :class:`jaxdrill.control.Control`
-    (its ``step_hooks`` give the block kinematics, a dynamic top drive's speed as a bordered
-    extra unknown, and the surface state's update). The term (``jaxdrill.forces.vector_field``
-    or ``jaxdrill.control.vector_field``) is used only for dense output of other solvers.
+    (its ``step_hooks``/``stage_hooks`` give the block kinematics, a dynamic top drive's speed
+    as a bordered extra unknown, and the surface state's update). The term
+    (``jaxdrill.forces.vector_field`` or ``jaxdrill.control.vector_field``) is used only for
+    dense output of other solvers.
     """
 
     max_iterations: int = eqx.field(static=True, default=30)
     rtol: float = eqx.field(static=True, default=1e-6)
     atol: float = eqx.field(static=True, default=1e-8)
+    scheme_order: int = eqx.field(static=True, default=2)
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
 
+    def __init__(self, max_iterations: int = 30, rtol: float = 1e-6, atol: float = 1e-8,
+                 order: int = 2):
+        if order not in (1, 2):
+            raise ValueError(f"SemiImplicit: order must be 1 or 2 (got {order!r})")
+        self.max_iterations, self.rtol, self.atol = max_iterations, rtol, atol
+        self.scheme_order = order
+
     def order(self, terms):
-        return 1
+        return self.scheme_order
 
     def init(self, terms, t0, t1, y0, args):
         return None
@@ -453,7 +578,7 @@ class SemiImplicit(diffrax.AbstractSolver):
         del solver_state, made_jump
         model, drive, control = _unpack(args)
         y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
-                                     self.atol, control=control)
+                                     self.atol, control=control, order=self.scheme_order)
         result = diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
                                        diffrax.RESULTS.nonlinear_max_steps_reached)
         return y1, None, dict(y0=y0, y1=y1), None, result
