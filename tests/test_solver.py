@@ -88,29 +88,37 @@ def _radau_case(kind):
     return model, y0, drive, None, vector_field, surface_channels, keys
 
 
-@pytest.mark.parametrize("kind", ["core", pytest.param("cells", marks=pytest.mark.slow),
-                                  pytest.param("motor", marks=pytest.mark.slow),
-                                  pytest.param("control", marks=pytest.mark.slow),
-                                  pytest.param("fluid", marks=pytest.mark.slow)])
-def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_first_order(kind):
+_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("kind, order", [
+    ("core", 2), pytest.param("core", 1, marks=_SLOW), pytest.param("cells", 2, marks=_SLOW),
+    pytest.param("motor", 2, marks=_SLOW), pytest.param("control", 2, marks=_SLOW),
+    pytest.param("fluid", 2, marks=_SLOW)])
+def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_at_its_order(kind, order):
     """Reference: scipy Radau, rtol 1e-10, on the vector field itself (``jaxdrill.forces.
     vector_field``, or ``jaxdrill.control.vector_field`` with a controlled top drive), which
-    calls the same force balance as the implicit step. The scheme is first order (backward Euler
-    in the dissipative forces): the error halves with dt. Cases: the core model, rock-surface
-    transport cells, a mud motor, a PI top drive, the fluid drag with pumps on
-    (:func:`_radau_case`)."""
+    calls the same force balance as the implicit step. The default step (two-stage SDIRK) is
+    second order: the error falls about 4x per halving of dt (measured 4.6 for the core case,
+    up to 6.5 for the fluid case's surface torque); the first-order scheme
+    (``SemiImplicit(order=1)``: backward Euler in the dissipative forces) halves it. Cases: the
+    core model, rock-surface transport cells, a mud motor, a PI top drive, the fluid drag with
+    pumps on (:func:`_radau_case`)."""
     model, y0, drive, ctl, vf, chan, keys = _radau_case(kind)
     ts = np.arange(0.0, 8.0001, 0.5)
     ref = _radau(vf, chan, y0, (model, drive, ctl), 8.0, ts)
     assert float(jnp.max(ref["wob"])) > 1e4  # the case really drills
     errs = {}
     for dt in (2e-3, 1e-3):
-        r = jd.simulate(model, drive, 8.0, dt=dt, y0=y0, ts=ts, control=ctl)
+        r = jd.simulate(model, drive, 8.0, dt=dt, y0=y0, ts=ts, control=ctl,
+                        solver=jd.SemiImplicit(order=order))
         errs[dt] = {k: float(jnp.max(jnp.abs(r.channels[k] - ref[k])) / jnp.max(jnp.abs(ref[k])))
                     for k in keys}
     for k, e in errs[1e-3].items():
-        assert e < 5e-3, (k, e)
-        assert errs[2e-3][k] / e == pytest.approx(2.0, rel=0.25), k
+        assert e < (5e-3 if order == 1 else 5e-4), (k, e)
+        # the error ratio per halving is 2^order (a channel whose leading error term happens to
+        # be small converges faster over this range: at most twice that)
+        assert 0.7 * 2 ** order <= errs[2e-3][k] / e <= 2.0 * 2 ** order, (k, errs)
 
 
 def _stick_slip_reference(k, c, m, g_along, fn, v_block, mu_s, mu_k, v_cs, u0, t_end):
