@@ -202,7 +202,14 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         if fixed and not concrete:
             raise ValueError("simulate: with a traced t1 or dt pass max_steps (an upper bound "
                              "of t1 / dt)")
-        max_steps = _pow2(int(math.ceil(t1 / dt)) + 16) if fixed else 10**6
+        # eager runs (concrete inputs: nothing to differentiate) round the bound up to a
+        # power of two, so runs of similar length share one compilation; a traced solve keeps
+        # it tight: reverse-mode gradients (RecursiveCheckpointAdjoint, default checkpoints)
+        # came out wrong by up to 18 % with max_steps = 8191 or 8192 for a 5000-step solve,
+        # right with 5016 and 6016 (tests/test_solver.py::test_gradients_match_central_finite_
+        # differences); the primal and forward mode were right in all
+        bound = int(math.ceil(t1 / dt)) + 16 if fixed else 10**6
+        max_steps = _pow2(bound) if fixed and eager else bound
     if check and concrete and n_out is not None:
         sanity.check_run(model, t1, dt, n_out, n_per_element=_n_element_channels(
             channels_fn, y0, args))
@@ -243,8 +250,9 @@ def _bucket(n: int) -> int:
 
 
 def _pow2(n: int) -> int:
-    """``n`` rounded up to a power of two: ``max_steps`` only bounds the step loop (and sets
-    log2(max_steps) checkpoints in reverse mode), so a coarse rounding costs nothing."""
+    """``n`` rounded up to a power of two: the step bound of the segments of an eager solve
+    (primal only; the default ``max_steps`` of a solve that may be differentiated is tight, see
+    :func:`simulate`)."""
     return 1 << max(4, (n - 1).bit_length())
 
 

@@ -188,7 +188,7 @@ def test_bad_paths_and_options_are_one_line(tiny_toml, tmp_path, capsys):
          "larger than the output interval"),
         (["calibrate", str(tmp_path / "none.toml")], "none.toml"),
         (["tnd", "calibrate", "--csv", str(tmp_path / "no.csv"), "--survey", "s.csv",
-          "--string", str(tmp_path / "no_string.csv"), "--shoe-md", "100"], "no_string.csv"),
+          "--string", str(tmp_path / "no_string.csv"), "--shoe-md", "100"], "no.csv: no such file"),
         (["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path / "s")],
          "sweep file not found"),
     ]

@@ -139,7 +139,7 @@ def test_vmap_over_scenarios_matches_single_runs():
     string, model = _straight_model()
     model, y0 = place(model, hole_depth=2500.0)
     drive = jd.drive_from_phases([jd.Phase("rotate_off_bottom", 6.0, 0.0, 8.0, ramp=2.0)])
-    mus = jnp.array([0.2, 0.35])
+    mus = jnp.array([0.2, 0.28])  # below mu_s_open 0.3
 
     def run(mu):
         m = eqx.tree_at(lambda m: m.mu_k_open, model, mu)

@@ -334,15 +334,20 @@ def test_coupled_mode_matches_event_reference():
 
 # -- failures and channels --------------------------------------------------------------------
 def test_failed_step_is_reported_never_a_result():
-    """A non-finite state ends the run with code != 0, the message of jaxdrill.simulate,
-    non-finite outputs after the failure, and SolveError when throw=True; a non-converged step
+    """A non-finite parameter is refused before the solve, naming the field
+    (jaxdrill.sanity); a non-finite state (here from a NaN drive speed) ends the run with code
+    != 0, the message of jaxdrill.simulate, non-finite outputs after the failure, and
+    SolveError when throw=True; a non-converged step
     gets the 2-DOF remedy. Channel selection: a repeated selection does not recompile, an
     unknown name is refused with a did-you-mean. (One compilation for all of it.)"""
     d = TwoDOFDrive(mode="speed", omega=5.0)
     sel = ("bit_speed", "tob")
     r = simulate_twodof(P004, d, 1.0, dt=5e-3, channels=sel)
     assert set(r.channels) == set(sel) and bool(r.ok) and int(r.code) == 0
-    bad = eqx.tree_at(lambda q: q.J_b, P004, jnp.asarray(np.nan))
+    with pytest.raises(ValueError, match="params.J_b: must be finite"):
+        simulate_twodof(eqx.tree_at(lambda q: q.J_b, P004, jnp.asarray(np.nan)), d, 1.0,
+                        dt=5e-3, channels=sel)
+    bad, d = P004, TwoDOFDrive(mode="speed", omega=float("nan"))
     r = simulate_twodof(bad, d, 1.0, dt=5e-3, channels=list(sel), throw=False)
     assert not bool(r.ok) and int(r.code) == int(diffrax.RESULTS.nonfinite._value)
     assert "NaN/inf" in r.message and not np.any(np.isfinite(np.asarray(r.bit_speed)[1:]))
