@@ -367,7 +367,7 @@ def _initial(model: Model, log: SurfaceLog, drive, init, hole_depth, wob0):
         raise ValueError("estimate: init must be 'rest' or 'sliding'")
     w0 = float(drive.rotary_speed(0.0))
     v0 = float(drive.block_velocity(0.0))
-    bit0 = float(model.md_top0 + model.string_length)
+    bit0 = float(model.nominal_bit_depth)
     on_bottom = hole_depth is None or hole_depth <= bit0 + 1e-6
     if on_bottom and v0 > 0 and w0 > 0:
         from .stability import steady_state
@@ -813,7 +813,7 @@ def load_config(path):
         string = dataclasses.replace(string, components=tuple(
             dataclasses.replace(c, n_elements=None) for c in string.components))
     log = read_log(base / lc["path"], lc)
-    bit0 = st["bit_depth"] or float(sc.model.md_top0 + sc.model.string_length)
+    bit0 = st["bit_depth"] or float(sc.model.nominal_bit_depth)
     model = _rebuild(sc, string, bit0, ec["element_length"])
     calib = {}
     noise_kw = {k: v for k, v in nc.items() if v is not None}

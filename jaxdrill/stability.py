@@ -65,7 +65,7 @@ def _bit_stiffness(model: Model, depth):
 def rop_for_wob(model: Model, wob, omega):
     """Steady ROP [m/s] at ``wob`` [N] and bit speed ``omega`` [rad/s]: WOB = n_b k_WOB d +
     c_bit ROP with d = 2π ROP / (n_b Ω), k_WOB at the bit (seed 000 law, :mod:`jaxdrill.bit`)."""
-    k = _bit_stiffness(model, model.md_top0 + model.string_length)
+    k = _bit_stiffness(model, model.nominal_bit_depth)
     return wob / (2 * jnp.pi * k / omega + model.c_bit)
 
 

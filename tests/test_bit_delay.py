@@ -61,6 +61,7 @@ def _delay_reference(model, y0, ts, gaps=None):
     return K_WOB * np.array([sum(cut(t, z_at(t), tb) for tb in taus) for t in ts])
 
 
+@pytest.mark.slow
 def test_transport_cells_converge_to_the_delay_equation():
     """WOB error (max over 12 s, relative to the peak) falls monotonically as the number of
     transport cells grows: measured 0.35 (1 cell, the core first-order law), 0.099 (16), 0.030
@@ -83,6 +84,7 @@ def test_transport_cells_converge_to_the_delay_equation():
     assert errs[-1] < 0.04, errs
 
 
+@pytest.mark.slow
 def test_unequal_blades_converge_to_the_two_delay_equation():
     """Two blades 0.8π apart: each cuts the surface the other left 0.8π or 1.2π earlier
     (Richard, Germay & Detournay 2007). Measured WOB error falls with the cells of the

@@ -61,6 +61,7 @@ def test_drilling_case_is_sensitive_to_k_wob(case):
     assert np.mean(dh) > NOISE["hookload"], np.mean(dh)
 
 
+@pytest.mark.slow
 def test_drilling_recovers_truth_without_noise(case):
     """Start 17 %, 20 %, 9 % off; noise-free log from rest (no spin-up): exact to 0.5 %."""
     res = _fit(case)
@@ -68,6 +69,7 @@ def test_drilling_recovers_truth_without_noise(case):
     assert res.loss < 1e-3 * res.loss0
 
 
+@pytest.mark.slow
 def test_drilling_recovers_truth_with_noise(case):
     """Realistic 1 Hz noise, nulls and a spike: μ_k and k_WOB within 5 % (issue 5 tolerance),
     block weight within 2 %, truth inside 3 std."""

@@ -52,6 +52,7 @@ def _fit(case, log, **kw):
     return dyn.fit(prob, "lm", max_iter=10, ftol=1e-4, **kw)
 
 
+@pytest.mark.slow
 def test_recovers_truth_without_noise(case):
     """Tolerance 1 %: the drive is rebuilt from 1 Hz samples and the spin-up is not the
     logged history, so a clean log is not matched exactly."""
@@ -79,6 +80,7 @@ def test_recovers_truth_with_noise_gaps_and_spikes(case):
     assert st[("a", "hookload")]["rms"] < 2.0 * NOISE["hookload"]
 
 
+@pytest.mark.slow
 def test_trf_reaches_the_lm_optimum(case):
     """scipy's trust-region least squares with the eager forward-mode Jacobians lands where LM
     does (both converged far below the noise-limited accuracy of the estimate) and stops at
@@ -115,6 +117,7 @@ def test_bad_config_errors(case):
         dyn.fit(dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2), "newton")
 
 
+@pytest.mark.slow
 def test_prior_on_block_weight_gives_the_linear_gaussian_posterior(case):
     """Hookload is block weight plus what the string does, so with plain least squares on the
     hookload alone the maximum a posteriori block weight and its variance have closed forms:
@@ -169,6 +172,7 @@ def test_bad_prior_errors(case):
             dyn.Problem(base, ps, wins, CHANNELS, dt=1e-2, prior=prior)
 
 
+@pytest.mark.slow
 def test_lm_eager_jacobians_take_the_same_steps(case):
     """LM with each trial's Jacobian computed in the same forward-mode pass (the default) takes
     the same steps as LM that runs the residual and, for accepted steps, the Jacobian apart."""

@@ -23,6 +23,7 @@ def problem():
     return prob
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences(problem):
     ps = problem.pset
     z = ps.to_free(np.array([1.5e5, 0.2, 0.5]))
@@ -40,6 +41,7 @@ def test_gradient_matches_finite_differences(problem):
     np.testing.assert_allclose(J.T @ r / problem.n_used, g, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_jacobian_columns_match_central_differences(problem):
     """Block weight (an output offset: its column skips the simulation), friction and damping
     columns, each against a central difference of the residual."""

@@ -83,6 +83,7 @@ def test_dt_t1_drive_and_channels_share_one_compilation(small):
     assert d.stats["num_steps"] == 144
 
 
+@pytest.mark.slow
 def test_segmented_solve_takes_the_steps_of_one_solve(small):
     """progress=True solves in pieces between which the bar moves; the pieces start and end on
     the whole solve's step times, so outputs agree to rounding and the step count is equal."""

@@ -54,6 +54,7 @@ def _run(case, td, t1=8.0):
     return jd.simulate(m, drive, t1, save_every=0.05, y0=y0, control=C.Control(top_drive=td))
 
 
+@pytest.mark.slow
 def test_torque_limit_stall_and_no_stall(friction_case):
     """Limit 1.5 kN m below the required torque: the top drive stalls (speed ~0, torque at the
     limit, bit stuck). Limit 4 kN m, above the steady torque but below the break-out torque:
@@ -78,6 +79,7 @@ def test_torque_limit_stall_and_no_stall(friction_case):
     assert np.max(tq[last]) < 3500.0  # ... and left it: no windup, no stall
 
 
+@pytest.mark.slow
 def test_impedance_matched_top_drive_absorbs_a_torsional_pulse():
     """An upgoing torque pulse (Gaussian, σ = 200 m, 0.3 kN m) in 4000 m of 5 in pipe (100
     elements, no borehole drag), recorded 1020 m below the top before and after it reflects at
@@ -136,6 +138,7 @@ def test_soft_torque_tuning_rule_zero_reflection_at_the_first_mode():
     assert abs(C.reflection_coefficient(C.plain_pi(800.0, 5.0), w0, zeta)) > 0.9
 
 
+@pytest.mark.slow
 def test_wob_autodriller_holds_the_set_point_and_switches_bumplessly():
     """Drilling 1000 m of pipe into 20 ksi rock at 10 rad/s: ROP mode (5 m/h) for 10 s, then WOB
     mode at 60 kN. Steady WOB (surface estimate and at the bit) within 1 % of the set-point;
@@ -166,6 +169,7 @@ def test_wob_autodriller_holds_the_set_point_and_switches_bumplessly():
     assert steps[0] < 0.01 * float(ad.kp_wob) * abs(e_switch)
 
 
+@pytest.mark.slow
 def test_gradients_wrt_controller_gains_match_finite_differences(friction_case):
     """d/d(scale of K_p, K_i, g_q) of the bit-speed error over 4 s of break-out and rotation,
     reverse mode through ``simulate`` against central differences (h = 1e-4)."""
@@ -202,6 +206,7 @@ def _motor_case(surface_cells=1):
     return m, drive
 
 
+@pytest.mark.slow
 def test_wob_autodriller_with_a_mud_motor_and_a_dynamic_top_drive():
     """ROP mode, then WOB mode at 40 kN from 15 s, with a PI top drive: both the top-drive and
     the rotor speed are bordered unknowns of the step. Measured at 32-40 s: WOB estimate
@@ -221,6 +226,7 @@ def test_wob_autodriller_with_a_mud_motor_and_a_dynamic_top_drive():
                                np.asarray(r.stator_speed + r.motor_speed)[late], rtol=2e-3)
 
 
+@pytest.mark.slow
 def test_dp_autodriller_holds_the_motor_differential_pressure():
     """ΔP mode at 2 MPa from 15 s (rock surface with 3 transport cells): the mean motor ΔP over
     32-40 s is within 1 % of the set-point (measured 1.999 MPa). Without a motor the mode is

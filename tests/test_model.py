@@ -46,6 +46,7 @@ def _torsion_eigenfrequency(model):
     return float(np.sqrt(np.min(np.linalg.eigvals(-a).real)))
 
 
+@pytest.mark.slow
 def test_torsional_frequency_converges_to_clamped_free_with_lumped_bha():
     """Uniform shaft clamped at the top drive with a lumped BHA inertia J_b at the bottom:
     (ωL/c) tan(ωL/c) = J_pipe / J_b, c = sqrt(G I_p / (ρ I_p)) (e.g. Dareing 1984; Kreuzer &
@@ -99,6 +100,7 @@ def straight_runs():
     return w_l, model, runs
 
 
+@pytest.mark.slow
 def test_pick_up_and_slack_off_hookload_closed_form(straight_runs):
     """Hookload = w L (cos I ± μ sin I) while pulling / lowering at steady speed."""
     w_l, _, runs = straight_runs
@@ -118,6 +120,7 @@ def test_rotating_off_bottom_torque_closed_form(straight_runs):
     assert hl == pytest.approx(w_l * np.cos(INC), rel=2e-4)
 
 
+@pytest.mark.slow
 def test_steady_drilling_depth_of_cut_and_wob():
     """At steady drilling DOC = ROP / (rev/s) and WOB = k_WOB DOC (seed 000 law)."""
     string = uniform_string(800.0, 4, bha=Collar(100.0, si(6.5, "in"), si(2.8125, "in"),
@@ -135,6 +138,7 @@ def test_steady_drilling_depth_of_cut_and_wob():
     assert float(res.hole_depth[-1] - res.hole_depth[0]) > 0.5 * rop * 70.0
 
 
+@pytest.mark.slow
 def test_vmap_over_scenarios_matches_single_runs():
     string, model = _straight_model()
     model, y0 = place(model, hole_depth=2500.0)

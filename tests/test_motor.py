@@ -60,6 +60,7 @@ def test_steady_rotor_speed_and_pressure_follow_the_datasheet(steady):
     assert float(r.surface_torque[-1]) > t
 
 
+@pytest.mark.slow
 def test_seed_000_case_b_rotor_adds_89_6_rpm():
     """320 gpm through the 0.28 rev/gal motor adds 89.6 rpm at the bit (seed 000 case 2)."""
     _, model = _model()
@@ -68,6 +69,7 @@ def test_seed_000_case_b_rotor_adds_89_6_rpm():
     assert from_si(float(r.bit_speed[-1]), "rpm") == pytest.approx(129.6, rel=2e-3)
 
 
+@pytest.mark.slow
 def test_pumps_off_motor_reduces_to_the_core_model():
     """Same string and inputs, pumps off: the motor string equals the core simulator with the
     motor housing as a plain collar (no motor), to round-off."""
@@ -85,6 +87,7 @@ def test_pumps_off_motor_reduces_to_the_core_model():
     assert float(jnp.max(a.motor_dp)) < 1e-3  # no differential pressure with pumps off
 
 
+@pytest.mark.slow
 def test_stall_when_the_bit_is_loaded_past_stall_torque_and_restart_off_bottom():
     """Drilling fast into hard rock loads the motor past its stall torque: the rotor stops
     relative to the stator, ΔP sits at the stall pressure; picking up restarts it."""
@@ -102,6 +105,7 @@ def test_stall_when_the_bit_is_loaded_past_stall_torque_and_restart_off_bottom()
     assert float(r.motor_speed[-1]) == pytest.approx(float(model.motor.c1 * Q), rel=1e-3)
 
 
+@pytest.mark.slow
 def test_gradients_through_the_motor_match_finite_differences():
     """d(mean ΔP + mean bit speed)/d(C1, C2, k_WOB scale), both adjoints."""
     _, model = _model(motor_kw=dict(c2_per_N_m=-1.5e-5))

@@ -12,6 +12,7 @@ P = TwoDOF(J_t=2122., J_b=374., k=473., c=23.2, c_t=425., c_b=50., R_b=0.155575,
 SEV, TQ = 0.3, 20000.0
 
 
+@pytest.mark.slow
 def test_optimum_in_best_grid_cell_and_feasible():
     fn = twodof_operating_fn(P, t1=50.0, dt=1e-2, t_window=25.0)
     om, wob = np.linspace(4, 25, 8), np.linspace(40e3, 160e3, 9)  # spacing 3 rad/s, 15 kN

@@ -108,6 +108,7 @@ def test_flow_without_motor_is_an_error():
     assert parse_scenario(raw, base=SCEN).model.motor is None
 
 
+@pytest.mark.slow
 def test_cli_motor_summary(tmp_path):
     out = tmp_path / "o"
     rc = main(["simulate", str(CASE_B), "--out", str(out), "--duration", "10", "--no-progress"])

@@ -151,6 +151,7 @@ def _stick_slip_reference(k, c, m, g_along, fn, v_block, mu_s, mu_k, v_cs, u0, t
     return sticks
 
 
+@pytest.mark.slow
 def test_stick_durations_converge_to_the_nonsmooth_reference_as_width_shrinks():
     """Axial stick-slip of one element lowered at 2 cm/s (RIH without rotation) in a 60° hole.
     As v_reg shrinks 1e-3 -> 1e-5 m/s, stick durations approach the event-based solution."""
@@ -211,7 +212,7 @@ def _central_fd(f, x, h=1e-4):
     return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
 
 
-@pytest.mark.parametrize("mode", ["reverse", "forward"])
+@pytest.mark.parametrize("mode", ["reverse", pytest.param("forward", marks=pytest.mark.slow)])
 def test_gradients_match_central_finite_differences(grad_case, mode):
     """d loss / d (μ_k, μ_s, borehole torsional damping, k_WOB) against central differences
     (h = 1e-4 on scale factors; measured relative error <= 7e-6). The loss carries noise of
@@ -243,6 +244,7 @@ def _count_eqns(jaxpr):
     return n
 
 
+@pytest.mark.slow
 def test_traced_program_does_not_grow_with_element_count():
     """No Python loop over elements: the jaxpr of a simulation has the same number of equations
     for N = 5 and N = 200 (so compile time does not grow with N)."""
@@ -269,6 +271,7 @@ def test_failed_solve_says_why_and_throw_false_returns_the_code():
     assert "reduce dt" in r.message
 
 
+@pytest.mark.slow
 def test_channels_selects_what_is_saved_and_names_unknown_ones():
     model, y0 = place(hebron_like(), hole_depth=2600.0)
     drive = jd.drive_from_phases([jd.Phase("drill", 3.0, si(27, "m_per_h"), si(60, "rpm"),
@@ -283,6 +286,7 @@ def test_channels_selects_what_is_saved_and_names_unknown_ones():
         jd.simulate(model, drive, 3.0, y0=y0, channels=("hook_load",))
 
 
+@pytest.mark.slow
 def test_drives_that_differ_only_in_phase_labels_share_one_compilation():
     """Phase names and start times are static labels (plots, summaries): ``simulate`` drops
     them, so a second drive with other labels but the same schedule shapes compiles nothing

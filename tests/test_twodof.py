@@ -386,6 +386,7 @@ def test_iteration_cap_failure_is_reported():
 
 
 # -- batching and gradients -------------------------------------------------------------------
+@pytest.mark.slow
 def test_batch_equals_alone():
     """jit(vmap) over WOB equals the same runs one at a time (seed 004 Cgl at 5 rad/s)."""
     wobs = jnp.array([37347.0, 57347.0, 97347.0])
