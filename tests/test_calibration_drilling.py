@@ -79,6 +79,7 @@ def test_drilling_recovers_truth_with_noise(case):
     assert np.all(np.abs(res.x - TRUTH) < 3 * res.std), (res.x, res.std)
 
 
+@pytest.mark.slow
 def test_interval_coverage_over_noise_draws(case):
     """10 noise draws: each nominal 95 % interval covers the truth in >= 7 of 10 (P(<= 6 of 10)
     = 0.001 at the nominal rate; an std understated by 2x gives about 68 %, i.e. this fails
