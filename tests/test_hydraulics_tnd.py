@@ -3,7 +3,6 @@
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -99,9 +98,9 @@ def test_friction_and_drag_from_two_trip_speeds():
     (pumps off) from a 10 m element string and the full Herschel-Bulkley drag law (a viscous
     water-based mud), 1 kN noise; fitted with a 50 m element string and a drag scale c.
     Friction alone: μ depends on the trip speed; friction and c: μ within 0.02, c within 10 %.
-    (experiments/hydraulics/calibration_study.py runs more draws.)"""
-    sys.path.insert(0, str(ROOT / "experiments" / "hydraulics"))
-    import calibration_study as cs
+    (tests/references/drag_study.py; experiments/hydraulics/calibration_study.py runs more
+    draws.)"""
+    from references import drag_study as cs  # tests/ is on sys.path
 
     out = cs.study(fluid="viscous", noise=1000.0, seeds=1, speeds_ft_min=(30.0, 240.0))
     d = out["draws"][0]
