@@ -99,10 +99,14 @@ def main(argv=None):
     ap.add_argument("--dts", type=float, nargs="+", default=[1e-2, 5e-3, 2.5e-3, 1e-3, 5e-4])
     ap.add_argument("--rtols", type=float, nargs="+", default=[1e-4, 1e-5, 1e-6])
     ap.add_argument("--rk-steps", type=float, nargs="+", default=[1e-3, 5e-4])
+    ap.add_argument("--rpm", type=float, default=None,
+                    help="surface speed [rpm] (default: core.py's 50 rpm)")
     ap.add_argument("--no-baselines", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     core.SAVE_EVERY = OUT_DT  # the baselines' output grid
+    if a.rpm is not None:
+        core.RPM = a.rpm
     rows = []
     for n_target in a.n:
         model, y0, drive = core.build(n_target)
