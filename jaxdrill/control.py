@@ -429,21 +429,10 @@ def step_hooks(model, drive, control: Control, t0, t1, y0: ControlledState,
         else:
             qf = sf.td_torque_filtered + (q1 - sf.td_torque_filtered) * (
                 -jnp.expm1(-h / td.torque_filter))
-        if ad is None:
-            v_next = ds.block[3]
-            e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
-        else:
-            e_w = ad.wob_set(t1) - (sf.hookload_off_bottom - hl)
-            e_q = ad.torque_set(t1) - q1
-            e_p = _dp_error(model, drive, ad, t1, string)
-            v_next = ad.update(t1, h, sf.block_velocity, ds.block[3],
-                               sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
-        surf = SurfaceState(td_angle=delta1, td_speed=w_td1, td_integral=integral,
-                            td_excess=excess, td_torque_filtered=qf, td_torque=tm,
-                            block_position=block[1], block_velocity=v_next, wob_error=e_w,
-                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,
-                            dp_error=e_p)
-        return ControlledState(string, surf)
+        return _closed_state(model, drive, ad, sf, ds, t1, h, string, block, hl, q1,
+                             sf._replace(td_angle=delta1, td_speed=w_td1, td_integral=integral,
+                                         td_excess=excess, td_torque_filtered=qf,
+                                         td_torque=tm))
 
     return StepHooks(ys, block, w_top, extras, finish)
 
@@ -517,23 +506,33 @@ def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: Dri
         hl, q1 = _surface_loads(model, string, delta, v_blk, w_td)
         if td is None:
             tm = qf = q1
-        if ad is None:
-            v_next = ds.block[3]
-            e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
-        else:
-            e_w = ad.wob_set(t_j) - (sf.hookload_off_bottom - hl)
-            e_q = ad.torque_set(t_j) - q1
-            e_p = _dp_error(model, drive, ad, t_j, string)
-            v_next = ad.update(t_j, stage.tau, sf.block_velocity, ds.block[3],
-                               sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
-        surf = SurfaceState(td_angle=delta, td_speed=w_td, td_integral=integral,
-                            td_excess=excess, td_torque_filtered=qf, td_torque=tm,
-                            block_position=block[1], block_velocity=v_next, wob_error=e_w,
-                            torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,
-                            dp_error=e_p)
-        return ControlledState(string, surf)
+        return _closed_state(model, drive, ad, sf, ds, t_j, stage.tau, string, block, hl, q1,
+                             sf._replace(td_angle=delta, td_speed=w_td, td_integral=integral,
+                                         td_excess=excess, td_torque_filtered=qf,
+                                         td_torque=tm))
 
     return StepHooks(ys, block, w_top, extras, finish)
+
+
+def _closed_state(model, drive, ad, sf, ds, t, h, string: State, block, hl, q1,
+                  top: SurfaceState) -> ControlledState:
+    """The controlled state at the end of a step (or of the SDIRK's last stage) at time ``t``
+    after ``h``: the top drive's new fields in ``top`` (td_*), the autodriller's errors and its
+    next block velocity from the surface hookload ``hl`` and torque ``q1`` (or the drive's
+    block velocity without an autodriller)."""
+    if ad is None:
+        v_next = ds.block[3]
+        e_w, e_q, e_p = sf.wob_error, sf.torque_error, sf.dp_error
+    else:
+        e_w = ad.wob_set(t) - (sf.hookload_off_bottom - hl)
+        e_q = ad.torque_set(t) - q1
+        e_p = _dp_error(model, drive, ad, t, string)
+        v_next = ad.update(t, h, sf.block_velocity, ds.block[3],
+                           sf.wob_error, sf.torque_error, e_w, e_q, sf.dp_error, e_p)
+    surf = top._replace(block_position=block[1], block_velocity=v_next, wob_error=e_w,
+                        torque_error=e_q, hookload_off_bottom=sf.hookload_off_bottom,
+                        dp_error=e_p)
+    return ControlledState(string, surf)
 
 
 def _dp_error(model, drive, ad: Autodriller, t, y: State):
