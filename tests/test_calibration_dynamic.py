@@ -19,7 +19,8 @@ CHANNELS = [ChannelSpec("hookload", scale=NOISE["hookload"]),
 
 
 @pytest.fixture(scope="module")
-def case():
+def case_model():
+    """(model, parameter set) of the synthetic case."""
     dp = jd.DrillPipe(2350, si(5.875, "in"), si(5.045, "in"), si(7.0, "in"),
                       si(23.4, "lb_per_ft"), n_elements=3)
     hw = jd.HWDP(140, si(5.875, "in"), si(4.0, "in"), si(7.0, "in"), si(57.0, "lb_per_ft"),
@@ -29,7 +30,12 @@ def case():
                    si(12.25, "in"), casing_shoe_md=1500.0)
     base = jd.build_model(jd.DrillString([dp, hw, dc], jd.Bit(si(12.25, "in"))), well,
                           ccs=si(20, "ksi"), block_weight=3e5)
-    ps = ParamSet(list(TRUTH), base)
+    return base, ParamSet(list(TRUTH), base)
+
+
+@pytest.fixture(scope="module")
+def case(case_model):
+    base, ps = case_model
     truth = ps.apply(base, np.array(list(TRUTH.values())))
     drive = jd.drive_from_phases([jd.Phase("pooh_rotate", 30, -0.1, si(100, "rpm"), ramp=10),
                                   jd.Phase("rih", 30, 0.15, 0.0, ramp=5)])
@@ -38,6 +44,20 @@ def case():
     noisy = dyn.synthetic_log(truth, drive, 60, hole_depth=2650.0, noise=NOISE, seed=3,
                               nulls=3, spikes=2, gap=(44, 47))
     return base, ps, clean, noisy
+
+
+@pytest.fixture(scope="module")
+def flat_log():
+    """A 60 s, 1 Hz log with every channel the fit reads (constant rotation, block moving
+    down at 0.1 m/s) and no simulation behind it: the config errors below are about the
+    config, not the values, so the fast tier does not compile a simulation for them."""
+    t = np.arange(61.0)
+    ones = np.ones_like(t)
+    ch = {"hookload": 1.2e6 * ones, "torque": 1.5e4 * ones, "rotary_speed": 10.0 * ones,
+          "bit_rpm": 10.0 * ones, "wob": 0.0 * ones, "block_height": 30.0 - 0.1 * t,
+          "block_velocity": 0.1 * ones, "bit_depth": 2600.0 + 0.1 * t,
+          "hole_depth": 2650.0 * ones}
+    return Log(t, "time", ch, source="test")
 
 
 # two windows fitted jointly (vmapped): the first from rest, the second starts moving (after
@@ -61,6 +81,7 @@ def test_recovers_truth_without_noise(case):
     assert res.loss < 0.2 * res.loss0
 
 
+@pytest.mark.slow
 def test_recovers_truth_with_noise_gaps_and_spikes(case):
     """Tolerance: 2 % on mu and block weight; truth inside the 3-std interval (the 95 %
     coverage over many noise draws is measured in experiments/calibration)."""
@@ -102,8 +123,9 @@ def test_trf_reaches_the_lm_optimum(case):
     np.testing.assert_allclose(one.loss, one.history[1], rtol=1e-12)
 
 
-def test_bad_config_errors(case):
-    base, ps, clean, _ = case
+def test_bad_config_errors(case_model, flat_log):
+    base, ps = case_model
+    clean = flat_log
     with pytest.raises(ConfigError, match="outside the log"):
         dyn.prepare(clean, [dyn.Window(30, 500, "late")], CHANNELS)
     no_torque = Log(clean.index, "time", {k: v for k, v in clean.channels.items()
@@ -161,8 +183,9 @@ def test_prior_on_block_weight_gives_the_linear_gaussian_posterior(case):
     assert res.to_dict()["prior"] == {"block_weight": [m, sd]}
 
 
-def test_bad_prior_errors(case):
-    base, ps, clean, _ = case
+def test_bad_prior_errors(case_model, flat_log):
+    base, ps = case_model
+    clean = flat_log
     wins = dyn.prepare(clean, [dyn.Window(0, 30, hole_depth=2650.0)], CHANNELS)
     for prior, match in [({"k_wob": (1.0, 0.1)}, "not fitted"),
                          ({"mu.open_hole": (0.3, 0.0)}, "sd > 0"),

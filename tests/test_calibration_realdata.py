@@ -109,6 +109,7 @@ def test_prior_from_config(tmp_path):
         cli.build_problem(cli.load_config(_cfg(tmp_path, head + "prior = { mu_k = [0.2, 0] }\n")))
 
 
+@pytest.mark.slow
 def test_cli_run_writes_report(tmp_path, problem):
     """``jaxdrill calibrate`` end to end on the fixture's window (its compiled functions are
     reused): the report, result JSON and a figure are written and agree with the fit."""

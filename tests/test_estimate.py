@@ -100,6 +100,7 @@ def short_case(tmp_path_factory):
     return sc, truth_m, res, log, d
 
 
+@pytest.mark.slow
 def test_cli_estimate_tracks_stick_slip_on_a_short_log(short_case):
     """Bit speed within 0.8 rad/s RMS (the top drive turns at 5.2 rad/s; the bit sticks and
     peaks at ~18 rad/s), 95 % bands covering ≥ 85 % of the truth, stick/slip classification
@@ -123,6 +124,7 @@ def test_cli_estimate_tracks_stick_slip_on_a_short_log(short_case):
     assert (d / "out" / "estimate.png").stat().st_size > 20_000
 
 
+@pytest.mark.slow
 def test_missing_samples_are_skipped_not_fatal(short_case):
     """Nulls in the measured channels (2 s of hookload, 1 s of torque) skip those updates:
     the estimate stays finite and its bands widen over the gap (same compiled filter)."""

@@ -11,8 +11,9 @@ amplifies it further from 380 s on, so that case is compared up to 380 s. The to
 1e-6 of each channel's largest magnitude, is far below any change of the physics (a changed
 coefficient or force moves these channels by 1e-4 or more) and above compile-level roundoff.
 
-The fast tier runs one case per code path (prescribed drive, mud motor, controlled top drive
-with an autodriller); the rest are marked slow."""
+The fast tier runs one case (a prescribed drive); the rest, with the mud motor and the
+controlled top drive, are marked slow (test_motor.py and test_control.py check those paths
+against their own references in the fast tier)."""
 
 from pathlib import Path
 
@@ -21,8 +22,7 @@ import pytest
 from regression_cases import CASES  # tests/ is on sys.path (pytest prepend import mode)
 
 DATA = Path(__file__).resolve().parent / "data" / "regression"
-FAST = {"hebron_12in_drill_trip", "corral_canyon_7875in_motor_b_pumps_on",
-        "control_pi_autodriller"}
+FAST = {"hebron_12in_drill_trip"}
 UNTIL = {"corral_canyon_7875in_motor_c_slide_rotate": 380.0}  # [s]
 RTOL = 1e-6
 # Newton-tolerance-level changes of the residual's floating-point operations (the fluid-drag

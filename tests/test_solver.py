@@ -23,8 +23,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _radau(vf, channels_fn, y0, args, t_end, ts):
-    """Channels of scipy Radau (rtol 1e-10, exact Jacobian by jax.jacfwd) on the vector field
-    ``vf`` itself, at times ``ts``."""
+    """Channels of scipy Radau (rtol 1e-8, atol 1e-10, exact Jacobian by jax.jacfwd) on the
+    vector field ``vf`` itself, at times ``ts``. (On the core case rtol 1e-10 moves the state by
+    3e-11 of its largest magnitude and takes 5x longer; the errors measured against it are
+    1e-4 and above.)"""
     flat0, unravel = ravel_pytree(y0)
 
     def rhs(t, x):
@@ -32,7 +34,7 @@ def _radau(vf, channels_fn, y0, args, t_end, ts):
 
     f, jac = jax.jit(rhs), jax.jit(jax.jacfwd(rhs, argnums=1))
     sol = solve_ivp(lambda t, x: np.asarray(f(t, x)), (0.0, t_end), np.asarray(flat0),
-                    method="Radau", t_eval=ts, rtol=1e-10, atol=1e-12,
+                    method="Radau", t_eval=ts, rtol=1e-8, atol=1e-10,
                     jac=lambda t, x: np.asarray(jac(t, x)))
     assert sol.status == 0
     return jax.vmap(lambda t, x: channels_fn(t, unravel(x), args))(
@@ -96,7 +98,7 @@ _SLOW = pytest.mark.slow
     pytest.param("motor", 2, marks=_SLOW), pytest.param("control", 2, marks=_SLOW),
     pytest.param("fluid", 2, marks=_SLOW)])
 def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_at_its_order(kind, order):
-    """Reference: scipy Radau, rtol 1e-10, on the vector field itself (``jaxdrill.forces.
+    """Reference: scipy Radau, rtol 1e-8, on the vector field itself (``jaxdrill.forces.
     vector_field``, or ``jaxdrill.control.vector_field`` with a controlled top drive), which
     calls the same force balance as the implicit step. The default step (two-stage SDIRK) is
     second order: the error falls about 4x per halving of dt (measured 4.6 for the core case,
@@ -109,9 +111,9 @@ def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_at_its_order(kind
     ref = _radau(vf, chan, y0, (model, drive, ctl), 8.0, ts)
     assert float(jnp.max(ref["wob"])) > 1e4  # the case really drills
     errs = {}
-    for dt in (2e-3, 1e-3):
+    for dt in (2e-3, 1e-3):  # one step bound for both: one compilation
         r = jd.simulate(model, drive, 8.0, dt=dt, y0=y0, ts=ts, control=ctl,
-                        solver=jd.SemiImplicit(order=order))
+                        solver=jd.SemiImplicit(order=order), max_steps=8192)
         errs[dt] = {k: float(jnp.max(jnp.abs(r.channels[k] - ref[k])) / jnp.max(jnp.abs(ref[k])))
                     for k in keys}
     for k, e in errs[1e-3].items():
@@ -196,39 +198,43 @@ def test_stick_durations_converge_to_the_nonsmooth_reference_as_width_shrinks():
 def grad_case():
     # Stribeck velocity 0.5 m/s: μ_s acts during sliding too, not only at break-away
     model, y0 = place(hebron_like(v_stribeck=0.5), hole_depth=2600.0)
-    drive = jd.drive_from_phases([jd.Phase("drill", 25.0, si(27, "m_per_h"), si(120, "rpm"),
-                                           ramp=10.0)])
+    drive = jd.drive_from_phases([jd.Phase("drill", 10.0, si(27, "m_per_h"), si(120, "rpm"),
+                                           ramp=4.0)])
     names = ("mu_k_open", "mu_s_open", "c_bh_tangential", "k_wob")
     scale0 = jnp.ones(4)
 
     def loss(scale, adjoint=None):
         m = eqx.tree_at(lambda m: [getattr(m, n) for n in names], model,
                         [getattr(model, n) * s for n, s in zip(names, scale)])
-        r = jd.simulate(m, drive, 25.0, y0=y0, save_every=0.5, adjoint=adjoint)
+        r = jd.simulate(m, drive, 10.0, y0=y0, save_every=0.5, adjoint=adjoint)
         return (jnp.mean(r.surface_torque) / 1e4 + jnp.mean(r.hookload) / 1e6
                 + jnp.mean(r.wob) / 1e4 + jnp.mean(r.bit_speed))
 
     return loss, scale0
 
 
-def _central_fd(f, x, h=1e-4):
-    f = jax.jit(f)
+def _central_fd(f, x, h=1e-4, jit=True):
+    f = jax.jit(f) if jit else f
     return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
 
 
 @pytest.mark.parametrize("mode", ["reverse", pytest.param("forward", marks=pytest.mark.slow)])
 def test_gradients_match_central_finite_differences(grad_case, mode):
     """d loss / d (μ_k, μ_s, borehole torsional damping, k_WOB) against central differences
-    (h = 1e-4 on scale factors; measured relative error <= 7e-6). The loss carries noise of
+    (h = 1e-4 on scale factors, rtol 1e-4; on the earlier 25 s version of this case the
+    measured relative error was <= 7e-6). The loss carries noise of
     ~1e-10 from the solver's discrete Newton iteration counts, which bounds the difference
     quotient's accuracy; forward mode, reverse mode and a 1000x tighter Newton tolerance give
     the same gradient to 1e-8."""
     loss, x0 = grad_case
     if mode == "reverse":
-        g = jax.jit(jax.grad(loss))(x0)
+        # one compiled program gives the loss for the differences and the gradient
+        value_and_grad = jax.jit(jax.value_and_grad(loss))
+        g = value_and_grad(x0)[1]
+        fd = _central_fd(lambda x: value_and_grad(x)[0], x0, jit=False)
     else:
         g = jax.jit(jax.jacfwd(lambda s: loss(s, diffrax.ForwardMode())))(x0)
-    fd = _central_fd(loss, x0)
+        fd = _central_fd(loss, x0)
     assert np.all(np.abs(fd) > 1e-6)  # every parameter matters in this case
     g = np.asarray(g)
     np.testing.assert_allclose(g, fd, rtol=1e-4)

@@ -5,7 +5,10 @@ of the time from t ≈ 12 s). Two quantities a user reads off a stick-slip run, 
 grid after t = 20 s:
 - the peak bit speed (the mean of the per-cycle maxima of bit speed: one maximum per slip
   phase, a cycle ending where the bit sticks);
-- the mean surface torque.
+- the mean surface torque;
+- the peak bit speed of the first slip (after the first stick): the later cycles of this case
+  are irregular, so the mean peak does not settle as dt -> 0, while a solution over the first
+  seconds from a fixed start does (see :func:`first_slip_peak`).
 Reference: the second-order step at ``--ref-dt`` (0.1 ms). For each method and step (or
 tolerance) the error of both against the reference and the wall time (jaxdrill: first call
 including compilation, and the best warm call). "Time at equal accuracy" is the cheapest run
@@ -47,6 +50,26 @@ T_FROM = 20.0  # [s] start of the statistics window
 RPM = 30.0 / np.pi
 
 
+def first_slip_peak(wb):
+    """Peak bit speed [rpm] of the first slip: the maximum of bit speed between the end of the
+    first stick (speed below 1 rpm, after the start-up) and the next one. A solution over a few
+    seconds from a fixed start converges as dt -> 0, whereas the later cycles of this case are
+    irregular (small differences grow from cycle to cycle), so their mean peak does not."""
+    w = np.asarray(wb) * RPM
+    moving = np.flatnonzero(w > 1.0)
+    if moving.size == 0:
+        return float("nan")
+    stuck = np.flatnonzero((w < 1.0) & (np.arange(w.size) > moving[0]))
+    if stuck.size == 0:
+        return float("nan")
+    after = stuck[0] + np.flatnonzero(w[stuck[0]:] > 1.0)
+    if after.size == 0:
+        return float("nan")
+    again = after[0] + np.flatnonzero(w[after[0]:] < 1.0)
+    end = again[0] if again.size else w.size
+    return float(w[after[0]:end].max())
+
+
 def stats(tq, wb):
     """(peak bit speed [rpm], mean surface torque [N m], cycles) after T_FROM."""
     t = np.arange(len(wb)) * OUT_DT
@@ -85,10 +108,14 @@ def jax_runs(model, y0, drive, span, dt, order, repeat=1):
 
 def row(method, setting, tq, wb, ref, first, warm):
     peak, mean, cycles = stats(tq, wb)
+    first_peak = first_slip_peak(wb)
     e_peak, e_mean = abs(peak / ref[0] - 1), abs(mean / ref[1] - 1)
+    e_first = abs(first_peak / ref[3] - 1)
     return dict(method=method, setting=setting, peak_rpm=peak, mean_torque=mean, cycles=cycles,
+                first_slip_peak_rpm=first_peak, err_first_slip_peak=e_first,
                 err_peak=e_peak, err_mean_torque=e_mean, first_s=first, warm_s=warm,
-                within=bool(e_peak <= 0.02 and e_mean <= 0.005))
+                within=bool(e_peak <= 0.02 and e_mean <= 0.005),
+                within_first=bool(e_first <= 0.02 and e_mean <= 0.005))
 
 
 def main(argv=None):
@@ -112,9 +139,10 @@ def main(argv=None):
         model, y0, drive = core.build(n_target)
         n = model.n
         tq, wb, first, _ = jax_runs(model, y0, drive, a.span, a.ref_dt, 2, repeat=0)
-        ref = stats(tq, wb)
+        ref = stats(tq, wb) + (first_slip_peak(wb),)
         print(f"N={n}: reference (order 2, dt {a.ref_dt:g}): peak {ref[0]:.2f} rpm over "
-              f"{ref[2]} cycles, mean torque {ref[1]:.1f} N m ({first:.1f} s)", flush=True)
+              f"{ref[2]} cycles, first slip {ref[3]:.2f} rpm, mean torque {ref[1]:.1f} N m "
+              f"({first:.1f} s)", flush=True)
         here = []
         for order in (1, 2):
             for dt in a.dts:
@@ -155,20 +183,23 @@ def main(argv=None):
 def _fmt(r):
     ok = "ok" if r["within"] else "  "
     return (f"  {ok} {r['method']:<18} {r['setting']:<11} peak {r['peak_rpm']:7.2f} rpm "
-            f"({100 * r['err_peak']:5.2f} %), mean torque err {100 * r['err_mean_torque']:6.3f} %,"
+            f"({100 * r['err_peak']:5.2f} %), first slip {r['first_slip_peak_rpm']:7.2f} rpm "
+            f"({100 * r['err_first_slip_peak']:5.2f} %), mean torque err "
+            f"{100 * r['err_mean_torque']:6.3f} %,"
             f" first {r['first_s']:6.2f} s, warm {r['warm_s']:7.3f} s")
 
 
 def _summary(rows, n):
-    print(f"N={n}: cheapest run within 2 % peak and 0.5 % mean torque:")
-    for method in dict.fromkeys(r["method"] for r in rows):
-        ok = [r for r in rows if r["method"] == method and r["within"]]
-        if ok:
-            b = min(ok, key=lambda r: r["warm_s"])
-            print(f"  {method:<18} {b['setting']:<11} warm {b['warm_s']:.3f} s "
-                  f"(first {b['first_s']:.2f} s)")
-        else:
-            print(f"  {method:<18} none of the settings tried")
+    for key, what in (("within", "mean peak"), ("within_first", "first-slip peak")):
+        print(f"N={n}: cheapest run within 2 % ({what}) and 0.5 % mean torque:")
+        for method in dict.fromkeys(r["method"] for r in rows):
+            ok = [r for r in rows if r["method"] == method and r[key]]
+            if ok:
+                b = min(ok, key=lambda r: r["warm_s"])
+                print(f"  {method:<18} {b['setting']:<11} warm {b['warm_s']:.3f} s "
+                      f"(first {b['first_s']:.2f} s)")
+            else:
+                print(f"  {method:<18} none of the settings tried")
 
 
 if __name__ == "__main__":

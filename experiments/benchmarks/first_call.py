@@ -1,0 +1,137 @@
+"""What a user waits for first (issue 19): cold, warm-cache and warm calls against RK45.
+
+The stick-slip case of ``core.py`` (2500 m string, 60° well, 50 rpm, ~63 elements), 60 s
+simulated at the default step (second order, dt = 5 ms), called as a user calls it:
+``jd.simulate(model, drive, 60.0, save_every=0.1)`` in a fresh Python process.
+
+- **cold**: a new process with an empty compilation cache (``JAXDRILL_CACHE_DIR`` set to a new
+  folder): the first call traces, compiles and runs;
+- **warm cache**: a second new process on the same cache folder: the first call traces, reads
+  the compiled program back from disk and runs;
+- **warm**: the second call in that process (the program is in memory).
+Each child also reports its import time (``import jaxdrill``, JAX included) and the time to build
+the model. The baseline is the seed-simulator-style fixed-step Dormand-Prince RK45 at 1 ms on the
+same right-hand side (tests/references/numpy_model.py, no compilation), timed over
+``--rk-span`` seconds and scaled to 60 s (its cost per step is constant). Accuracy is on record
+beside the speed: the relative RMS error of surface torque and bit speed over the RK45 span,
+both against jaxdrill's second-order step at ``--ref-dt``.
+
+    python experiments/benchmarks/first_call.py --json experiments/benchmarks/first_call.json
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+
+
+def child(n_target: int, t1: float, dt: float) -> dict:
+    """One user session: import, build, first call, second call (printed as JSON)."""
+    t = time.perf_counter()
+    import jax
+
+    import jaxdrill as jd
+    t_import = time.perf_counter() - t
+    sys.path.insert(0, str(HERE))
+    import core
+
+    t = time.perf_counter()
+    model, y0, drive = core.build(n_target)
+    t_build = time.perf_counter() - t
+    calls = []
+    for _ in range(2):
+        t = time.perf_counter()
+        r = jd.simulate(model, drive, t1, dt=dt, y0=y0, save_every=core.SAVE_EVERY)
+        jax.block_until_ready(r.channels)
+        calls.append(time.perf_counter() - t)
+    return dict(n=int(model.n), import_s=t_import, build_s=t_build, first_s=calls[0],
+                warm_s=calls[1], cache=jd.cache.status())
+
+
+def _spawn(args, cache_dir):
+    env = dict(os.environ, JAXDRILL_CACHE_DIR=str(cache_dir))
+    out = subprocess.run([sys.executable, __file__, "--child", *args], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=63)
+    ap.add_argument("--t1", type=float, default=60.0, help="simulated time [s]")
+    ap.add_argument("--dt", type=float, default=5e-3)
+    ap.add_argument("--rk-span", type=float, default=5.0, help="RK45 timed span [s]")
+    ap.add_argument("--ref-dt", type=float, default=5e-4)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.child:
+        print(json.dumps(child(int(a.child[0]), float(a.child[1]), float(a.child[2]))))
+        return None
+    args = [str(a.n), str(a.t1), str(a.dt)]
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _spawn(args, cache)
+        print(f"cold:       import {cold['import_s']:.1f} s, first call {cold['first_s']:.1f} s, "
+              f"warm call {cold['warm_s']:.2f} s", flush=True)
+        again = _spawn(args, cache)
+        print(f"warm cache: import {again['import_s']:.1f} s, first call "
+              f"{again['first_s']:.1f} s, warm call {again['warm_s']:.2f} s", flush=True)
+
+    import jax
+
+    import jaxdrill as jd
+    sys.path.insert(0, str(HERE))
+    import core
+
+    model, y0, drive = core.build(a.n)
+    tq_rk, wb_rk, wall = core.rk45_fixed(model, y0, drive, a.rk_span, h=1e-3)
+    rk60 = wall * a.t1 / a.rk_span
+    print(f"RK45 1 ms:  {wall:.1f} s for {a.rk_span:g} s -> {rk60:.0f} s for {a.t1:g} s",
+          flush=True)
+    err = {}
+    ref = jd.simulate(model, drive, a.rk_span, dt=a.ref_dt, y0=y0, save_every=core.SAVE_EVERY)
+    mine = jd.simulate(model, drive, a.rk_span, dt=a.dt, y0=y0, save_every=core.SAVE_EVERY)
+    jax.block_until_ready((ref.channels, mine.channels))
+    for name, tq, wb in (("jaxdrill", mine.surface_torque, mine.bit_speed),
+                         ("rk45", tq_rk, wb_rk)):
+        err[name] = {"surface_torque": core.rel_rms(tq, ref.surface_torque),
+                     "bit_speed": core.rel_rms(wb, ref.bit_speed)}
+    rows = {
+        "cold": dict(jaxdrill_s=cold["first_s"], ratio=rk60 / cold["first_s"]),
+        "warm_cache": dict(jaxdrill_s=again["first_s"], ratio=rk60 / again["first_s"]),
+        "warm": dict(jaxdrill_s=again["warm_s"], ratio=rk60 / again["warm_s"]),
+    }
+    print(f"N = {cold['n']}, {a.t1:g} s simulated, dt {a.dt:g} s (second order) vs RK45 1 ms "
+          f"({rk60:.0f} s):")
+    for k, r in rows.items():
+        print(f"  {k:<11} {r['jaxdrill_s']:8.2f} s   {r['ratio']:7.1f}x faster than RK45")
+    print(f"  import jaxdrill: {cold['import_s']:.1f} s cold, {again['import_s']:.1f} s again")
+    print(f"  rel. RMS error over {a.rk_span:g} s vs dt {a.ref_dt:g}: jaxdrill torque "
+          f"{err['jaxdrill']['surface_torque']:.2e}, bit speed {err['jaxdrill']['bit_speed']:.2e};"
+          f" RK45 torque {err['rk45']['surface_torque']:.2e}, bit speed "
+          f"{err['rk45']['bit_speed']:.2e}")
+    if a.json:
+        info = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
+                    jax=jax.__version__, command="python " + " ".join(sys.argv))
+        Path(a.json).write_text(json.dumps(dict(
+            info=info, n=cold["n"], t1=a.t1, dt=a.dt, rk45_1ms_s=rk60, rk45_span_s=a.rk_span,
+            cold=cold, warm_cache=again, rows=rows, rel_rms_error=err,
+            load_avg=os.getloadavg()), indent=1, default=str))
+    return rows
+
+
+if __name__ == "__main__":
+    main()
