@@ -13,8 +13,9 @@ Each child also reports its import time (``import jaxdrill``, JAX included) and 
 the model. The baseline is the seed-simulator-style fixed-step Dormand-Prince RK45 at 1 ms on the
 same right-hand side (tests/references/numpy_model.py, no compilation), timed over
 ``--rk-span`` seconds and scaled to 60 s (its cost per step is constant). Accuracy is on record
-beside the speed: the relative RMS error of surface torque and bit speed over the RK45 span,
-both against jaxdrill's second-order step at ``--ref-dt``.
+beside the speed: the largest error of surface torque and bit speed over the RK45 span (the
+spin-up and the first slips), divided by the largest value of the reference, jaxdrill's
+second-order step at ``--ref-dt``.
 
     python experiments/benchmarks/first_call.py --json experiments/benchmarks/first_call.json
 """
@@ -73,7 +74,7 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=63)
     ap.add_argument("--t1", type=float, default=60.0, help="simulated time [s]")
     ap.add_argument("--dt", type=float, default=5e-3)
-    ap.add_argument("--rk-span", type=float, default=5.0, help="RK45 timed span [s]")
+    ap.add_argument("--rk-span", type=float, default=15.0, help="RK45 timed span [s]")
     ap.add_argument("--ref-dt", type=float, default=5e-4)
     ap.add_argument("--json", default=None)
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
@@ -91,6 +92,7 @@ def main(argv=None):
               f"{again['first_s']:.1f} s, warm call {again['warm_s']:.2f} s", flush=True)
 
     import jax
+    import numpy as np
 
     import jaxdrill as jd
     sys.path.insert(0, str(HERE))
@@ -105,10 +107,14 @@ def main(argv=None):
     ref = jd.simulate(model, drive, a.rk_span, dt=a.ref_dt, y0=y0, save_every=core.SAVE_EVERY)
     mine = jd.simulate(model, drive, a.rk_span, dt=a.dt, y0=y0, save_every=core.SAVE_EVERY)
     jax.block_until_ready((ref.channels, mine.channels))
+    def rel_max(x, r):
+        x, r = np.asarray(x), np.asarray(r)
+        return float(np.max(np.abs(x - r)) / np.max(np.abs(r)))
+
     for name, tq, wb in (("jaxdrill", mine.surface_torque, mine.bit_speed),
                          ("rk45", tq_rk, wb_rk)):
-        err[name] = {"surface_torque": core.rel_rms(tq, ref.surface_torque),
-                     "bit_speed": core.rel_rms(wb, ref.bit_speed)}
+        err[name] = {"surface_torque": rel_max(tq, ref.surface_torque),
+                     "bit_speed": rel_max(wb, ref.bit_speed)}
     rows = {
         "cold": dict(jaxdrill_s=cold["first_s"], ratio=rk60 / cold["first_s"]),
         "warm_cache": dict(jaxdrill_s=again["first_s"], ratio=rk60 / again["first_s"]),
@@ -119,7 +125,7 @@ def main(argv=None):
     for k, r in rows.items():
         print(f"  {k:<11} {r['jaxdrill_s']:8.2f} s   {r['ratio']:7.1f}x faster than RK45")
     print(f"  import jaxdrill: {cold['import_s']:.1f} s cold, {again['import_s']:.1f} s again")
-    print(f"  rel. RMS error over {a.rk_span:g} s vs dt {a.ref_dt:g}: jaxdrill torque "
+    print(f"  max error / max |reference| over {a.rk_span:g} s vs dt {a.ref_dt:g}: jaxdrill torque "
           f"{err['jaxdrill']['surface_torque']:.2e}, bit speed {err['jaxdrill']['bit_speed']:.2e};"
           f" RK45 torque {err['rk45']['surface_torque']:.2e}, bit speed "
           f"{err['rk45']['bit_speed']:.2e}")
