@@ -445,11 +445,11 @@ def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: Dri
     filter all advanced stage by stage (Y = Ŷ + alpha Ẏ, :meth:`TopDrive.stage_torque`; the
     angle written absolute, δ + θ_set, for its hat). The autodriller stays a sampled-data loop:
     the block moves at its held velocity over the step and the last stage updates it once
-    (as :func:`step_hooks`). The first stage's state carries only the stage-wise quantities."""
+    (as :func:`step_hooks`). The first stage's state carries only the stage-wise quantities
+    (both stages run as one program: the first stage's state is selected by ``stage.first``)."""
     ys, sf = y0
     td, ad = control.top_drive, control.autodriller
-    prev = stage.prev
-    psf = None if prev is None else prev.surface
+    psf = stage.prev.surface  # y₀'s at the first stage
     t_j = t0 + stage.tau
     alpha = stage.alpha
     if ad is None:
@@ -463,16 +463,15 @@ def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: Dri
     w_set = ds.w1
 
     def hat(name):
-        return stage.hat(getattr(sf, name), None if psf is None else getattr(psf, name))
+        return stage.hat(getattr(sf, name), getattr(psf, name))
 
     if td is None:
         extras, w_top = (), w_set
     else:
         w_hat = hat("td_speed")
         q_f_hat, i_hat = hat("td_torque_filtered"), hat("td_integral")
-        # the angle's hat, written absolute (δ + θ_set): δ₀ + KAPPA alpha ω₁ − Δθ_set
-        delta_hat = sf.td_angle - da + (0.0 if psf is None
-                                        else stage.kappa * alpha * psf.td_speed)
+        # the angle's hat, written absolute (δ + θ_set): δ₀ + kappa alpha ω₁ − Δθ_set
+        delta_hat = sf.td_angle - da + stage.kappa * alpha * psf.td_speed
 
         def torque(w_td, q1):
             return td.stage_torque(w_set, w_td, q1, q_f_hat, i_hat, alpha)
@@ -482,7 +481,7 @@ def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: Dri
             return td.inertia * (w_td - w_hat) - alpha * (tm - q1 - td.damping * w_td)
 
         r0 = 1.0 / jax.lax.stop_gradient(model.contact_radius[0])
-        z0 = sf.td_speed if psf is None else psf.td_speed
+        z0 = psf.td_speed
         extras = (Extra(z0=z0, spring=0, angle0=delta_hat, angle_coef=alpha,
                         residual=top_residual, tol=(r0, r0)),)
         w_top = jnp.zeros(())
@@ -497,19 +496,20 @@ def stage_hooks(model, drive, control: Control, t0, y0: ControlledState, ds: Dri
             q1s = offset_torque(model, 0, delta - string.phi[0], w_td - string.w[0])
             tm, raw, integral, qf = torque(w_td, q1s)
             excess = raw - tm
-        if prev is None:  # first stage: the stage-wise quantities
-            zero = jnp.zeros(())
-            surf = sf._replace(td_angle=delta, td_speed=w_td, td_integral=integral,
-                               td_torque_filtered=qf if td is not None else sf.td_torque_filtered,
-                               td_excess=zero + excess)
-            return ControlledState(string, surf)
+        zero = jnp.zeros(())
+        # first stage: the stage-wise quantities only
+        staged = ControlledState(string, sf._replace(
+            td_angle=delta, td_speed=w_td, td_integral=integral,
+            td_torque_filtered=qf if td is not None else sf.td_torque_filtered,
+            td_excess=zero + excess))
         hl, q1 = _surface_loads(model, string, delta, v_blk, w_td)
         if td is None:
             tm = qf = q1
-        return _closed_state(model, drive, ad, sf, ds, t_j, stage.tau, string, block, hl, q1,
-                             sf._replace(td_angle=delta, td_speed=w_td, td_integral=integral,
-                                         td_excess=excess, td_torque_filtered=qf,
-                                         td_torque=tm))
+        closed = _closed_state(model, drive, ad, sf, ds, t_j, stage.tau, string, block, hl, q1,
+                               sf._replace(td_angle=delta, td_speed=w_td, td_integral=integral,
+                                           td_excess=excess, td_torque_filtered=qf,
+                                           td_torque=tm))
+        return jax.tree.map(lambda a, b: jnp.where(stage.first, a, b), staged, closed)
 
     return StepHooks(ys, block, w_top, extras, finish)
 

@@ -66,20 +66,25 @@ class Stage(NamedTuple):
     (:mod:`jaxdrill.solver`). Every stage-wise advanced quantity y (an angle, a velocity, a
     controller state, written absolute, i.e. without the drive's own travel) has the hat
     Ŷ = y₀ at the first stage and Ŷ = y₀ + kappa (Y₁ − y₀) at the second, Y₁ its value at the
-    first stage (``prev``: the whole state there, None at the first stage; ``prev_tau``: the
-    first stage's length). Both stages have the same alpha, and the first ends at
-    t₀ + alpha."""
+    first stage (``prev``: the whole state there; ``prev_tau``: the first stage's length). Both
+    stages have the same alpha, and the first ends at t₀ + alpha.
+
+    The two stages are one compiled program run twice (a ``lax.scan`` of length 2 in
+    :func:`jaxdrill.solver.semi_implicit_step`), so what tells them apart is data, not Python
+    structure: at the first stage ``prev`` is y₀ itself, ``kappa`` is 0 and ``first`` is true
+    (a provider whose first stage differs in more than the hat selects with ``first``)."""
 
     tau: jnp.ndarray  # t_j − t₀ [s]
     alpha: jnp.ndarray  # weight of the stage's own rate [s]
-    kappa: float
-    prev: object = None
-    prev_tau: jnp.ndarray | None = None
+    kappa: jnp.ndarray  # 0 at the first stage
+    prev: object  # the state at the first stage (y₀ at the first stage itself)
+    prev_tau: jnp.ndarray  # the first stage's tau
+    first: jnp.ndarray  # bool: the first stage
 
     def hat(self, y0, y_prev):
-        """Ŷ of a quantity with start value ``y0`` and first-stage value ``y_prev`` (ignored at
-        the first stage)."""
-        return y0 if self.prev is None else y0 + self.kappa * (y_prev - y0)
+        """Ŷ = y₀ + kappa (Y₁ − y₀) of a quantity with start value ``y0`` and first-stage value
+        ``y_prev`` (y₀ at the first stage, where kappa is 0)."""
+        return y0 + self.kappa * (y_prev - y0)
 
 
 class Extra(NamedTuple):

@@ -240,16 +240,17 @@ def stage_surface(model, y0: State, stage, block0, block):
     for the second: second order)."""
     xb0 = model.bit_depth(block0, y0.u)
     w0 = y0.w[-1]
-    s_hat = stage.hat(y0.s, getattr(stage.prev, "s", None))
+    s_hat = stage.hat(y0.s, stage.prev.s)
     if model.surface_cells == 1:
         ahead = None
-    elif stage.prev is None:
+    else:
+        # first stage: at the rate at t₀; second: from the first stage, at its rate
+        # (Y₁ − y₀)/alpha (the stages share alpha)
         _, _, d0, _ = bitlaw.bit_forces(model, y0.s, xb0, y0.v[-1], w0)
         rate0 = bitlaw.surface_rate(model, y0.s, d0, w0, xb0)
-        ahead = y0.s[-1] + stage.tau * rate0[-1]
-    else:  # from the first stage, at its rate (Y₁ − y₀)/alpha (the stages share alpha)
         s1 = stage.prev.s[-1]
-        ahead = s1 + (stage.tau - stage.prev_tau) * (s1 - y0.s[-1]) / stage.alpha
+        ahead = jnp.where(stage.first, y0.s[-1] + stage.tau * rate0[-1],
+                          s1 + (stage.tau - stage.prev_tau) * (s1 - y0.s[-1]) / stage.alpha)
 
     def surface(u_bit, w_bit):
         return bitlaw.surface_at_stage(model, y0.s, xb0, w0,
@@ -264,5 +265,5 @@ def finish_stage(model, y0: State, stage, u, phi, v, w, z, s) -> State:
     this model's bordered unknowns ``z`` (:func:`stage_extras`): the motor angle
     θ = θ̂ + alpha ω_m (:func:`jaxdrill.motor.advance`)."""
     motor = None if model.motor is None else pdm.advance(
-        stage.hat(y0.motor, getattr(stage.prev, "motor", None)), z[0], stage.alpha)
+        stage.hat(y0.motor, stage.prev.motor), z[0], stage.alpha)
     return State(u=u, phi=phi, v=v, w=w, s=s, motor=motor)

@@ -235,10 +235,9 @@ def stage_extra(model, ds, y0, stage) -> Extra:
     (:class:`jaxdrill.coupling.Stage`; ``ds``: the drive over [t₀, t_j]): the motor law at the
     stage's flow, with the rotor angle θ = θ̂ + alpha ω_m at the stage. Newton starts from the
     motor law at the state before the stage."""
-    before, flow = (y0, ds.flow0) if stage.prev is None else (stage.prev, ds.flow1)
-    z0 = motor_state(model, before, flow)[0]
-    return _extra(model, ds.flow1, z0, stage.hat(y0.motor, getattr(stage.prev, "motor", None)),
-                  stage.alpha)
+    # (the state before the stage: y₀ at the first, the first stage's at the second)
+    z0 = motor_state(model, stage.prev, jnp.where(stage.first, ds.flow0, ds.flow1))[0]
+    return _extra(model, ds.flow1, z0, stage.hat(y0.motor, stage.prev.motor), stage.alpha)
 
 
 def _extra(model, flow1, z0, angle0, angle_coef) -> Extra:

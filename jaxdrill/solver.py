@@ -412,20 +412,17 @@ def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) 
     hooks = (prescribed_hooks(ds, y0) if control is None
              else control.stage_hooks(model, drive, t0, y0, ds, stage))
     ys = hooks.string
-    prev = stage.prev if control is None or stage.prev is None else stage.prev.string
+    prev = stage.prev if control is None else stage.prev.string
     st = stage._replace(prev=prev)  # the string's stage (its own state at stage 1)
     b0, b_j, _, v_blk = hooks.block
     db, da = b_j - b0, ds.a1 - ds.a0
     alpha = stage.alpha
     x0 = jnp.stack([ys.v, ys.w], axis=-1)
-    if prev is None:
-        x_hat = x_pred = x0
-        u_hat, phi_hat = ys.u - db, ys.phi - da
-    else:
-        x_pred = jnp.stack([prev.v, prev.w], axis=-1)
-        x_hat = x0 + stage.kappa * (x_pred - x0)
-        u_hat = ys.u + stage.kappa * alpha * prev.v - db
-        phi_hat = ys.phi + stage.kappa * alpha * prev.w - da
+    # (first stage: prev is y₀ and kappa 0, so the hats are y₀'s and the prediction x₀)
+    x_pred = jnp.stack([prev.v, prev.w], axis=-1)
+    x_hat = x0 + stage.kappa * (x_pred - x0)
+    u_hat = ys.u + stage.kappa * alpha * prev.v - db
+    phi_hat = ys.phi + stage.kappa * alpha * prev.w - da
 
     def positions(x):
         return u_hat + alpha * x[:, 0], phi_hat + alpha * x[:, 1]
@@ -523,14 +520,21 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
         raise ValueError(f"SemiImplicit: order must be 1 or 2 (got {order!r})")
     h = t1 - t0
     tau1 = GAMMA * h
-    ds1, ds2 = sample_stages(drive, t0, (t0 + tau1, t1))
-    st1 = Stage(tau1, GAMMA * h, KAPPA)
-    y_a, err1 = _solve(_stage_system, (model, drive, control, t0, y0, ds1, st1), model,
-                       max_iterations, rtol, atol)
-    st2 = Stage(h, GAMMA * h, KAPPA, prev=y_a, prev_tau=tau1)
-    y1, err2 = _solve(_stage_system, (model, drive, control, t0, y0, ds2, st2), model,
+    # the two stages as one program run twice (half the compile time of two copies): what
+    # differs between them is data (coupling.Stage)
+    dss = jax.tree.map(lambda a, b: jnp.stack([a, b]), *sample_stages(drive, t0, (t0 + tau1, t1)))
+    xs = (dss, jnp.stack([tau1, h]), jnp.array([0.0, KAPPA]), jnp.array([True, False]))
+
+    def stage(carry, x):
+        y_prev, err = carry
+        ds, tau, kappa, first = x
+        st = Stage(tau, GAMMA * h, kappa, prev=y_prev, prev_tau=tau1, first=first)
+        y, e = _solve(_stage_system, (model, drive, control, t0, y0, ds, st), model,
                       max_iterations, rtol, atol)
-    return y1, jnp.maximum(err1, err2)
+        return (y, jnp.maximum(err, e)), None
+
+    (y1, err), _ = jax.lax.scan(stage, (y0, jnp.zeros(())), xs)
+    return y1, err
 
 
 def _unpack(args):
