@@ -4,7 +4,9 @@
 - Compiled programs are released after each test module (``jax.clear_caches``): a worker
   otherwise keeps every executable of every module it has run (measured: 4-5 GB resident by
   the end of the fast tier). A program needed again in a later module is read back from the
-  persistent compilation cache (``jaxdrill.cache``) instead of compiled again.
+  persistent compilation cache (``jaxdrill.cache``) instead of compiled again. A module whose
+  tests each compile their own large program (tests/test_block_solve.py) releases after every
+  test (:func:`release_compiled_programs`).
 """
 
 import ctypes
@@ -23,9 +25,14 @@ def _malloc_trim():
         pass
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _release_compiled_programs():
-    yield
+def release_compiled_programs():
+    """Drop every compiled program and staging cache of this process and return the memory."""
     jax.clear_caches()
     gc.collect()
     _malloc_trim()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_after_module():
+    yield
+    release_compiled_programs()

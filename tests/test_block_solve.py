@@ -6,10 +6,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import release_compiled_programs  # tests/ is on sys.path
 
 import jaxdrill as jd
 from jaxdrill import solver
 from jaxdrill.solver import block_tridiagonal_solve
+
+
+@pytest.fixture(autouse=True)
+def _release_after_each_test():
+    """Each test here compiles its own program (a dense Jacobian of the step residual takes
+    ~0.5 GB to compile): release it at once, so a worker stays under 1.5 GB."""
+    yield
+    release_compiled_programs()
 
 
 def _system(n, seed):
