@@ -537,6 +537,12 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     return y1, err
 
 
+# diffrax traces a solver's step three times for one solve (output structure, the checkpointed
+# loop's body, the loop itself); as a nested compiled function its trace is made once and
+# reused for the other two (JAX caches the jaxpr of a jitted function per argument signature)
+_step_program = eqx.filter_jit(semi_implicit_step)
+
+
 def _unpack(args):
     if not (isinstance(args, tuple) and len(args) == 3):
         raise TypeError("SemiImplicit: args must be (model, drive, control), control None for a "
@@ -581,8 +587,8 @@ class SemiImplicit(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del solver_state, made_jump
         model, drive, control = _unpack(args)
-        y1, err = semi_implicit_step(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
-                                     self.atol, control=control, order=self.scheme_order)
+        y1, err = _step_program(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
+                                self.atol, control=control, order=self.scheme_order)
         # a non-finite new state (err = inf) is its own result, not a Newton failure
         result = diffrax.RESULTS.where(
             jnp.isfinite(err), diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
