@@ -49,16 +49,21 @@ def sample_drive(drive, t0, t1) -> DriveSample:
     return DriveSample((b[0], b[1], b[2], v[1]), a[0], a[1], w[1], q[0], q[1])
 
 
-def sample_stages(drive, t0, t_stages) -> tuple:
+def sample_stages(drive, t0, t_stages) -> DriveSample:
     """The drive over [t₀, t_j] for each stage end t_j (one knot search per schedule for all
-    stages): DriveSamples whose block mid-point entry is the block travel at t_j itself (an
+    stages), as one DriveSample whose leaves have a leading stage axis (the stages run as a
+    ``lax.scan`` over it); its block mid-point entry is the block travel at t_j itself (an
     implicit stage evaluates its forces at its end time)."""
     ts = jnp.stack([t0, *t_stages])
     v, b = drive.block_velocity.sample(ts)
     w, a = drive.rotary_speed.sample(ts)
     q = drive.flow_at(ts) * jnp.ones(ts.shape)
-    return tuple(DriveSample((b[0], b[j], b[j], v[j]), a[0], a[j], w[j], q[0], q[j])
-                 for j in range(1, ts.shape[0]))
+    k = ts.shape[0] - 1
+
+    def start(x):
+        return jnp.broadcast_to(x[0], (k,))
+
+    return DriveSample((start(b), b[1:], b[1:], v[1:]), start(a), a[1:], w[1:], start(q), q[1:])
 
 
 class Stage(NamedTuple):

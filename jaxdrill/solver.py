@@ -522,8 +522,8 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     tau1 = GAMMA * h
     # the two stages as one program run twice (half the compile time of two copies): what
     # differs between them is data (coupling.Stage)
-    dss = jax.tree.map(lambda a, b: jnp.stack([a, b]), *sample_stages(drive, t0, (t0 + tau1, t1)))
-    xs = (dss, jnp.stack([tau1, h]), jnp.array([0.0, KAPPA]), jnp.array([True, False]))
+    xs = (sample_stages(drive, t0, (t0 + tau1, t1)), jnp.stack([tau1, h]),
+          jnp.array([0.0, KAPPA]), jnp.array([True, False]))
 
     def stage(carry, x):
         y_prev, err = carry
