@@ -3,8 +3,11 @@
 JAX compiles every new program shape (a string of N elements, a drive with K knots, a solver
 setting) with XLA, which takes seconds to tens of seconds on a small CPU; the same program in a
 new process is compiled again. JAX's persistent compilation cache stores the compiled
-executables on disk and reads them back in a later process (tracing still runs: about a second
-for a simulation). jaxdrill switches it on at import, for the whole process:
+executables on disk and reads them back in a later process. Tracing the Python program to find
+the cache key would still take about 4 s for a simulation, so :func:`jaxdrill.simulate` also
+keeps its traced programs in the same folder (``jaxdrill-exports``, :mod:`jaxdrill._export`;
+off alone with ``JAXDRILL_EXPORTS=0``): a second process neither traces nor compiles the solve.
+jaxdrill switches both on at import, for the whole process:
 
 - directory: ``$JAXDRILL_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxdrill/jax``, else
   ``~/.cache/jaxdrill/jax``;
@@ -93,9 +96,11 @@ def status() -> dict:
     """Whether the cache is on, its folder, why, and its size on disk [bytes]."""
     out = dict(_state)
     d = out["directory"]
-    files = list(Path(d).glob("*")) if d and Path(d).is_dir() else []
-    out["entries"] = len(files)
-    out["bytes"] = int(sum(f.stat().st_size for f in files if f.is_file()))
+    files = [f for f in Path(d).rglob("*") if f.is_file()] if d and Path(d).is_dir() else []
+    kept = [f for f in files if f.parent.name == "jaxdrill-exports" and f.suffix == ".bin"]
+    out["entries"] = len(files) - 2 * len(kept)  # compiled programs (and JAX's own files)
+    out["traced_programs"] = len(kept)
+    out["bytes"] = int(sum(f.stat().st_size for f in files))
     return out
 
 

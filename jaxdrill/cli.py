@@ -275,7 +275,7 @@ def _cache(args) -> int:
     state = "on" if st["enabled"] else "off"
     print(f"jaxdrill: compilation cache {state} ({st['reason']}); folder "
           f"{st['directory'] or cache.directory()}: {st['entries']} entries, "
-          f"{st['bytes'] / 1e6:.1f} MB")
+          f"{st['traced_programs']} traced programs, {st['bytes'] / 1e6:.1f} MB")
     return 0
 
 

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _export
 from .channels import CHANNELS, column_name, surface_channels, warn_if_buckled
 from .drive import Drive
 from .forces import vector_field
@@ -295,6 +296,29 @@ class _Solve(eqx.Module):
             saveat=saveat, stepsize_controller=self.controller, max_steps=max_steps,
             throw=False, adjoint=self.adjoint, **kw)
 
+    def eager(self, y0, t0, t1, dt, ts, max_steps, final_state=False):
+        """One solve with concrete inputs, through a stored traced program when there is one
+        (:mod:`jaxdrill._export`: a later process skips the tracing). Returns the saved
+        channels, the result code, the step count and (``final_state``) the state at t1."""
+
+        def run(solve, y0, t0, t1, dt, ts):
+            sol = solve(y0, t0, t1, dt, ts, max_steps, final_state)
+            out, final = sol.ys if final_state else (sol.ys, None)
+            final = () if final is None else tuple(jax.tree.leaves(
+                jax.tree.map(lambda x: x[0], final)))
+            return out, (sol.result._value, sol.stats["num_steps"]) + final
+
+        # committed arrays throughout (the first segment's start from placement is not, the
+        # later ones are): one compiled program for every segment, not two
+        args = jax.device_put((self, y0, *(jnp.asarray(v, float) for v in (t0, t1, dt, ts))),
+                              jax.devices()[0])
+        with _checked_on_host():
+            out, rest = _export.call(f"simulate.solve/{max_steps}/{final_state}", run, *args)
+        result = jax.tree.unflatten(jax.tree.structure(diffrax.RESULTS.successful), [rest[0]])
+        final = (jax.tree.unflatten(jax.tree.structure(y0), list(rest[2:])) if final_state
+                 else None)
+        return out, result, rest[1], final
+
     def segmented(self, y0, segments, progress, max_steps):
         """Solve segment by segment (``segments``: (t0, t1, ts padded, n valid)); returns the
         outputs (host arrays cut to the valid samples, on the device), the result code and the
@@ -302,10 +326,9 @@ class _Solve(eqx.Module):
         them."""
         if len(segments) == 1:
             t0, t1, h, ts, n = segments[0]
-            with _checked_on_host():
-                sol = self(y0, t0, t1, h, jnp.asarray(ts), max_steps)
-            ys = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[:n]), sol.ys)
-            return ys, sol.result, sol.stats["num_steps"]
+            out, result, steps, _ = self.eager(y0, t0, t1, h, ts, max_steps)
+            ys = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[:n]), out)
+            return ys, result, steps
         from ._progress import Bar, Spinner
 
         seg_steps = _pow2(max(int(math.ceil((b - a) / h)) for a, b, h, _, _ in segments) + 16)
@@ -315,25 +338,24 @@ class _Solve(eqx.Module):
         bar = None
         try:
             for i, (a, b, h, ts, n) in enumerate(segments):
-                with _checked_on_host():
-                    sol = self(y, a, b, h, jnp.asarray(ts), seg_steps, final_state=True)
-                out, final = sol.ys
+                out, seg_result, seg_n, final = self.eager(y, a, b, h, ts, seg_steps,
+                                                           final_state=True)
                 parts.append(jax.tree.map(lambda x: np.asarray(x)[:n], out))
-                steps += int(sol.stats["num_steps"])
+                steps += int(seg_n)
                 if spinner is not None:
                     spinner.close()
                     spinner = None
                     bar = Bar(segments[-1][1], desc="jaxdrill: simulating", unit="s")
                 if bar is not None:
                     bar.to(b)
-                if not bool(sol.result == diffrax.RESULTS.successful):
-                    result = sol.result
+                if not bool(seg_result == diffrax.RESULTS.successful):
+                    result = seg_result
                     rest = sum(s[4] for s in segments[i + 1:])
                     if rest:
                         parts.append(jax.tree.map(
                             lambda x: np.full((rest,) + x.shape[1:], np.inf), parts[-1]))
                     break
-                y = jax.tree.map(lambda x: x[0], final)
+                y = final
         finally:
             if spinner is not None:
                 spinner.close()

@@ -22,11 +22,13 @@ through a trivial executor: one code path.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
 import os
 from collections.abc import Callable, Mapping
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -78,15 +80,12 @@ def _design_sha(design: pd.DataFrame) -> str:
 
 def _fn_sha(fn) -> str:
     """What identifies the scenario function between runs: its pickle (by value for functions
-    of ``__main__`` and closures) and its source text where Python has it (so an edit of the
-    function's body changes it; functions it calls are not followed)."""
-    import inspect
-
+    of ``__main__`` and closures), its source text where Python has it, and the source of the
+    functions it calls (:func:`_called_sources`), so an edit of a helper it calls changes it
+    too. Library code (jaxdrill included) is covered by the versions and the jaxdrill source
+    hash of :func:`fingerprint_parts`."""
     parts = [getattr(fn, "__module__", ""), getattr(fn, "__qualname__", type(fn).__name__)]
-    try:
-        parts.append(inspect.getsource(fn))
-    except (OSError, TypeError):
-        pass
+    parts += _called_sources(fn)
     try:
         import cloudpickle
 
@@ -94,6 +93,67 @@ def _fn_sha(fn) -> str:
     except Exception:
         parts.append(repr(fn))
     return _sha(*parts)
+
+
+def _is_user_code(f) -> bool:
+    """A Python function from the user's own files (not the standard library, an installed
+    package or jaxdrill)."""
+    import sysconfig
+
+    path = getattr(getattr(f, "__code__", None), "co_filename", "")
+    if not path or path.startswith("<"):  # typed in, exec'd or python -c: the user's
+        return bool(path)
+    roots = {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")}
+    here = str(Path(__file__).resolve().parent)
+    real = str(Path(path).resolve())
+    return not (real.startswith(here) or any(real.startswith(str(Path(r).resolve()))
+                                            for r in roots))
+
+
+def _called_sources(fn, limit: int = 200) -> list:
+    """Source texts of ``fn`` and of the user functions it reaches through its globals and
+    closure (followed recursively, each once; methods and attributes of objects are not)."""
+    import inspect
+    import types
+
+    out, seen, todo = [], set(), [inspect.unwrap(fn) if callable(fn) else fn]
+    while todo and len(seen) < limit:
+        f = todo.pop()
+        f = getattr(f, "__func__", f)  # bound methods
+        if isinstance(f, functools.partial):
+            todo.append(f.func)
+            continue
+        if not isinstance(f, types.FunctionType) or id(f) in seen:
+            if not isinstance(f, types.FunctionType) and callable(f) and id(f) not in seen:
+                seen.add(id(f))
+                call = getattr(type(f), "__call__", None)
+                if isinstance(call, types.FunctionType) and _is_user_code(call):
+                    todo.append(call)  # a callable object of the user's: its __call__
+            continue
+        seen.add(id(f))
+        try:
+            out.append(inspect.getsource(f))
+        except (OSError, TypeError):
+            out.append(f.__code__.co_code)
+        names = set(f.__code__.co_names)
+        for const in f.__code__.co_consts:  # nested functions and lambdas
+            if isinstance(const, types.CodeType):
+                names |= set(const.co_names)
+        refs = [f.__globals__.get(n) for n in sorted(names)]
+        refs += [c.cell_contents for c in (f.__closure__ or ())
+                 if _cell_filled(c)]
+        todo.extend(r for r in refs
+                    if isinstance(r, (types.FunctionType, functools.partial))
+                    and (not isinstance(r, types.FunctionType) or _is_user_code(r)))
+    return out
+
+
+def _cell_filled(cell) -> bool:
+    try:
+        cell.cell_contents
+    except ValueError:
+        return False
+    return True
 
 
 def _versions() -> dict:
@@ -110,8 +170,11 @@ def fingerprint_parts(design: pd.DataFrame, chunk_size: int, function: str,
                       extra=None) -> dict:
     """The parts of a sweep's fingerprint (manifest.json): design, chunk size, the scenario or
     metric function (a hash), library versions and ``extra`` (e.g. the scenario file's hash)."""
+    from ._export import package_source_hash
+
     parts = {"design": _design_sha(design), "chunk_size": int(chunk_size),
-             "function": function, "versions": _versions()}
+             "function": function, "versions": _versions(),
+             "jaxdrill_source": package_source_hash()}
     if extra is not None:
         parts["scenario"] = extra
     return parts
@@ -272,7 +335,8 @@ def _changed(old: dict, new: dict) -> str:
     """Which parts of a fingerprint differ, in words."""
     words = {"design": "the design (fields, values or row count)", "chunk_size":
              "the chunk size", "function": "the scenario / metric function",
-             "versions": "the library versions", "scenario": "the scenario"}
+             "versions": "the library versions", "scenario": "the scenario",
+             "jaxdrill_source": "jaxdrill's source code (an edited or other install)"}
     if "parts" not in old:
         return "it was written by an earlier jaxdrill without a full fingerprint"
     diff = [words.get(k, k) for k in sorted(set(old["parts"]) | set(new))

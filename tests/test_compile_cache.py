@@ -35,7 +35,8 @@ class Compiles:
             self.events.append(kw.get("fun_name", ""))
 
     def solves(self):
-        return sum("diffeqsolve" in f for f in self.events)
+        # an eager solve runs as a stored traced program (jaxdrill._export): "call_exported"
+        return sum("diffeqsolve" in f or "call_exported" in f for f in self.events)
 
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self)
@@ -104,12 +105,16 @@ _CHILD = textwrap.dedent("""
     import jax, numpy as np
     import jaxdrill as jd
     from jaxdrill.examples import straight_well, uniform_string
-    ev = {"compile_s": 0.0, "solve_compile_s": 0.0, "hits": 0}
+    ev = {"compile_s": 0.0, "solve_compile_s": 0.0, "hits": 0, "solve_traces": 0}
     def dur(event, d, **kw):
+        name = kw.get("fun_name", "")
         if event == "/jax/core/compile/backend_compile_duration":
             ev["compile_s"] += d
-            if "diffeqsolve" in kw.get("fun_name", ""):
+            if "diffeqsolve" in name or "call_exported" in name:
                 ev["solve_compile_s"] += d
+        if event == "/jax/core/compile/jaxpr_trace_duration" and (
+                "diffeqsolve" in name or "traced_simulate_solve" in name):
+            ev["solve_traces"] += 1
     jax.monitoring.register_event_duration_secs_listener(dur)
     jax.monitoring.register_event_listener(
         lambda e, **kw: ev.__setitem__("hits", ev["hits"] + (e.endswith("cache_hits"))))
@@ -134,15 +139,21 @@ def _child(cache_dir, env_extra=None):
 
 @pytest.mark.slow  # three fresh processes, two compilations (~30 s idle, ~100 s under load)
 def test_a_second_process_reads_the_compiled_solve_from_the_cache(tmp_path):
-    """First process: the solve compiles and is written to the cache folder; second process:
-    cache hits, the solve's compile time is the read-back (a small fraction), same numbers.
-    JAXDRILL_CACHE=0: nothing is written."""
+    """First process: the solve is traced, compiled and written to the cache folder (the
+    executable, and the traced program under jaxdrill-exports); second process: the solve is
+    not traced at all, the compile is the read-back (a small fraction), same numbers.
+    JAXDRILL_CACHE=0: nothing is written. JAXDRILL_EXPORTS=0: traced again, same numbers."""
     first = _child(tmp_path / "c")
     assert any((tmp_path / "c").iterdir()), "nothing written to the cache folder"
+    assert list((tmp_path / "c" / "jaxdrill-exports").glob("*.bin")), "no traced program kept"
     second = _child(tmp_path / "c")
     assert second["hits"] >= 2 and first["hits"] == 0
+    assert first["solve_traces"] >= 1 and second["solve_traces"] == 0, (first, second)
     assert second["solve_compile_s"] < 0.25 * first["solve_compile_s"], (first, second)
     assert second["hookload"] == first["hookload"] and first["x64"] == "float64"
+    retraced = _child(tmp_path / "c", {"JAXDRILL_EXPORTS": "0"})
+    assert retraced["solve_traces"] >= 1
+    np.testing.assert_allclose(retraced["hookload"], first["hookload"], rtol=1e-12)
     off = _child(tmp_path / "off", {"JAXDRILL_CACHE": "0"})
     assert not (tmp_path / "off").exists() and off["hits"] == 0
 

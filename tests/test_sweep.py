@@ -79,6 +79,37 @@ def test_fingerprint_refuses_another_function_or_version_and_fresh_starts_over(t
     monkeypatch.setattr(sw, "_versions", lambda: {"jaxdrill": "9.9"})
     with pytest.raises(ValueError, match="library versions"):
         sweep(toy_changed, design, chunk_size=2, out_path=folder, progress=False)
+    monkeypatch.undo()
+    import jaxdrill._export as ex
+
+    monkeypatch.setattr(ex, "package_source_hash", lambda: "edited")
+    with pytest.raises(ValueError, match="jaxdrill's source code"):
+        sweep(toy_changed, design, chunk_size=2, out_path=folder, progress=False)
+
+
+def _peak_of(x):
+    return jnp.max(x)
+
+
+def uses_a_helper(row):
+    """A scenario function whose metric lives in a helper (the helper is what a user edits)."""
+    t = jnp.linspace(0.0, 10.0, 201)
+    return {"peak": _peak_of(jnp.exp(-row["b"] * t) * jnp.sin(row["a"] * t))}
+
+
+def test_fingerprint_follows_the_helpers_the_function_calls(monkeypatch):
+    """An edit of a function the scenario function calls (here: the helper replaced by another
+    definition) changes the fingerprint; library functions are covered by the versions and
+    the jaxdrill source hash, not followed."""
+    import jaxdrill.sweep as sw
+
+    before = sw._fn_sha(uses_a_helper)
+    assert sw._fn_sha(uses_a_helper) == before
+    sources = sw._called_sources(uses_a_helper)
+    assert any("def _peak_of" in src for src in sources if isinstance(src, str))
+    assert not any("def max" in src for src in sources if isinstance(src, str))
+    monkeypatch.setitem(globals(), "_peak_of", lambda x: jnp.max(jnp.abs(x)))
+    assert sw._fn_sha(uses_a_helper) != before
 
 
 def failing(row):

@@ -6,16 +6,17 @@ simulated at the default step (second order, dt = 5 ms), called as a user calls 
 
 - **cold**: a new process with an empty compilation cache (``JAXDRILL_CACHE_DIR`` set to a new
   folder): the first call traces, compiles and runs;
-- **warm cache**: a second new process on the same cache folder: the first call traces, reads
-  the compiled program back from disk and runs;
+- **warm cache**: a second new process on the same cache folder: the first call reads the
+  traced program (jaxdrill._export) and the compiled one (JAX's persistent cache) back and runs;
 - **warm**: the second call in that process (the program is in memory).
-Each child also reports its import time (``import jaxdrill``, JAX included) and the time to build
-the model. The baseline is the seed-simulator-style fixed-step Dormand-Prince RK45 at 1 ms on the
-same right-hand side (tests/references/numpy_model.py, no compilation), timed over
-``--rk-span`` seconds and scaled to 60 s (its cost per step is constant). Accuracy is on record
-beside the speed: the largest error of surface torque and bit speed over the RK45 span (the
-spin-up and the first slips), divided by the largest value of the reference, jaxdrill's
-second-order step at ``--ref-dt``.
+Each child also reports its import time (``import jaxdrill``, JAX included), the time to build
+the model, and what its first call spent tracing, lowering and compiling (or reading back),
+from JAX's own duration events. The baseline is the seed-simulator-style fixed-step
+Dormand-Prince RK45 at 1 ms on the same right-hand side (tests/references/numpy_model.py, no
+compilation), timed over ``--rk-span`` seconds and scaled to 60 s (its cost per step is
+constant). Accuracy is on record beside the speed: the largest error of surface torque and
+bit speed over the RK45 span (the spin-up and the first slips), divided by the largest value
+of the reference, jaxdrill's second-order step at ``--ref-dt``.
 
     python experiments/benchmarks/first_call.py --json experiments/benchmarks/first_call.json
 """
@@ -46,6 +47,17 @@ def child(n_target: int, t1: float, dt: float) -> dict:
 
     import jaxdrill as jd
     t_import = time.perf_counter() - t
+    spent = {"trace": 0.0, "lower": 0.0, "compile": 0.0}  # of the first call, from JAX's events
+    events = {"/jax/core/compile/jaxpr_trace_duration": "trace",
+              "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+              "/jax/core/compile/backend_compile_duration": "compile"}
+
+    def on_event(event, duration, **kw):
+        if event in events and record[0]:
+            spent[events[event]] += duration
+
+    record = [True]
+    jax.monitoring.register_event_duration_secs_listener(on_event)
     sys.path.insert(0, str(HERE))
     import core
 
@@ -58,8 +70,9 @@ def child(n_target: int, t1: float, dt: float) -> dict:
         r = jd.simulate(model, drive, t1, dt=dt, y0=y0, save_every=core.SAVE_EVERY)
         jax.block_until_ready(r.channels)
         calls.append(time.perf_counter() - t)
+        record[0] = False
     return dict(n=int(model.n), import_s=t_import, build_s=t_build, first_s=calls[0],
-                warm_s=calls[1], cache=jd.cache.status())
+                warm_s=calls[1], first_call_spent_s=spent, cache=jd.cache.status())
 
 
 def _spawn(args, cache_dir):
@@ -85,11 +98,12 @@ def main(argv=None):
     args = [str(a.n), str(a.t1), str(a.dt)]
     with tempfile.TemporaryDirectory() as cache:
         cold = _spawn(args, cache)
-        print(f"cold:       import {cold['import_s']:.1f} s, first call {cold['first_s']:.1f} s, "
-              f"warm call {cold['warm_s']:.2f} s", flush=True)
         again = _spawn(args, cache)
-        print(f"warm cache: import {again['import_s']:.1f} s, first call "
-              f"{again['first_s']:.1f} s, warm call {again['warm_s']:.2f} s", flush=True)
+    for name, r in (("cold", cold), ("warm cache", again)):
+        sp = r["first_call_spent_s"]
+        print(f"{name + ':':<11} import {r['import_s']:.1f} s, first call {r['first_s']:.1f} s "
+              f"(tracing {sp['trace']:.2f} s, lowering {sp['lower']:.2f} s, compiling or "
+              f"reading back {sp['compile']:.2f} s), warm call {r['warm_s']:.2f} s", flush=True)
 
     import jax
     import numpy as np
