@@ -88,6 +88,8 @@ def main(argv=None):
     ap.add_argument("--t1", type=float, default=60.0, help="simulated time [s]")
     ap.add_argument("--dt", type=float, default=5e-3)
     ap.add_argument("--rk-span", type=float, default=15.0, help="RK45 timed span [s]")
+    ap.add_argument("--rk-steps", type=float, nargs="+", default=[1e-3, 5e-4],
+                    help="RK45 fixed steps [s]")
     ap.add_argument("--ref-dt", type=float, default=5e-4)
     ap.add_argument("--json", default=None)
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
@@ -113,42 +115,50 @@ def main(argv=None):
     import core
 
     model, y0, drive = core.build(a.n)
-    tq_rk, wb_rk, wall = core.rk45_fixed(model, y0, drive, a.rk_span, h=1e-3)
-    rk60 = wall * a.t1 / a.rk_span
-    print(f"RK45 1 ms:  {wall:.1f} s for {a.rk_span:g} s -> {rk60:.0f} s for {a.t1:g} s",
-          flush=True)
-    err = {}
     ref = jd.simulate(model, drive, a.rk_span, dt=a.ref_dt, y0=y0, save_every=core.SAVE_EVERY)
     mine = jd.simulate(model, drive, a.rk_span, dt=a.dt, y0=y0, save_every=core.SAVE_EVERY)
     jax.block_until_ready((ref.channels, mine.channels))
+
     def rel_max(x, r):
         x, r = np.asarray(x), np.asarray(r)
         return float(np.max(np.abs(x - r)) / np.max(np.abs(r)))
 
-    for name, tq, wb in (("jaxdrill", mine.surface_torque, mine.bit_speed),
-                         ("rk45", tq_rk, wb_rk)):
-        err[name] = {"surface_torque": rel_max(tq, ref.surface_torque),
-                     "bit_speed": rel_max(wb, ref.bit_speed)}
-    rows = {
-        "cold": dict(jaxdrill_s=cold["first_s"], ratio=rk60 / cold["first_s"]),
-        "warm_cache": dict(jaxdrill_s=again["first_s"], ratio=rk60 / again["first_s"]),
-        "warm": dict(jaxdrill_s=again["warm_s"], ratio=rk60 / again["warm_s"]),
-    }
-    print(f"N = {cold['n']}, {a.t1:g} s simulated, dt {a.dt:g} s (second order) vs RK45 1 ms "
-          f"({rk60:.0f} s):")
-    for k, r in rows.items():
-        print(f"  {k:<11} {r['jaxdrill_s']:8.2f} s   {r['ratio']:7.1f}x faster than RK45")
+    def errors(tq, wb):
+        return {"surface_torque": rel_max(tq, ref.surface_torque),
+                "bit_speed": rel_max(wb, ref.bit_speed)}
+
+    err = {"jaxdrill": errors(mine.surface_torque, mine.bit_speed)}
+    rk = {}
+    for h in a.rk_steps:
+        tq_rk, wb_rk, wall = core.rk45_fixed(model, y0, drive, a.rk_span, h=h)
+        e = errors(tq_rk, wb_rk)
+        rk[h] = dict(span_wall_s=wall, wall_s=wall * a.t1 / a.rk_span, error=e,
+                     as_accurate=all(e[k] <= err["jaxdrill"][k] for k in e))
+        err[f"rk45_{h:g}"] = e
+        print(f"RK45 {h * 1e3:g} ms: {wall:.1f} s for {a.rk_span:g} s -> {rk[h]['wall_s']:.0f} s "
+              f"for {a.t1:g} s; error torque {e['surface_torque']:.2e}, bit speed "
+              f"{e['bit_speed']:.2e}", flush=True)
+    print(f"jaxdrill {a.dt * 1e3:g} ms error over {a.rk_span:g} s vs dt {a.ref_dt:g}: torque "
+          f"{err['jaxdrill']['surface_torque']:.2e}, bit speed {err['jaxdrill']['bit_speed']:.2e}")
     print(f"  import jaxdrill: {cold['import_s']:.1f} s cold, {again['import_s']:.1f} s again")
-    print(f"  max error / max |reference| over {a.rk_span:g} s vs dt {a.ref_dt:g}: jaxdrill torque "
-          f"{err['jaxdrill']['surface_torque']:.2e}, bit speed {err['jaxdrill']['bit_speed']:.2e};"
-          f" RK45 torque {err['rk45']['surface_torque']:.2e}, bit speed "
-          f"{err['rk45']['bit_speed']:.2e}")
+    rows = {}
+    for h, r in rk.items():
+        tag = "equal or better accuracy" if r["as_accurate"] else "less accurate than jaxdrill"
+        print(f"N = {cold['n']}, {a.t1:g} s simulated, dt {a.dt:g} s (second order) vs RK45 "
+              f"{h * 1e3:g} ms ({r['wall_s']:.0f} s; {tag}):")
+        for k, sec in (("cold", cold["first_s"]), ("warm_cache", again["first_s"]),
+                       ("warm", again["warm_s"])):
+            rows[f"{k}_vs_rk45_{h:g}"] = dict(jaxdrill_s=sec, rk45_s=r["wall_s"],
+                                              ratio=r["wall_s"] / sec,
+                                              rk45_as_accurate=r["as_accurate"])
+            print(f"  {k:<11} {sec:8.2f} s   {r['wall_s'] / sec:7.1f}x faster than RK45")
     if a.json:
         info = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
                     jax=jax.__version__, command="python " + " ".join(sys.argv))
         Path(a.json).write_text(json.dumps(dict(
-            info=info, n=cold["n"], t1=a.t1, dt=a.dt, rk45_1ms_s=rk60, rk45_span_s=a.rk_span,
-            cold=cold, warm_cache=again, rows=rows, rel_rms_error=err,
+            info=info, n=cold["n"], t1=a.t1, dt=a.dt, rk45={f"{h:g}": r for h, r in rk.items()},
+            rk45_span_s=a.rk_span,
+            cold=cold, warm_cache=again, rows=rows, rel_max_error=err,
             load_avg=os.getloadavg()), indent=1, default=str))
     return rows
 

@@ -123,9 +123,10 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="+", default=[20, 63])
     ap.add_argument("--span", type=float, default=60.0, help="simulated time [s]")
     ap.add_argument("--ref-dt", type=float, default=1e-4)
-    ap.add_argument("--dts", type=float, nargs="+", default=[1e-2, 5e-3, 2.5e-3, 1e-3, 5e-4])
-    ap.add_argument("--rtols", type=float, nargs="+", default=[1e-4, 1e-5, 1e-6])
-    ap.add_argument("--rk-steps", type=float, nargs="+", default=[1e-3, 5e-4])
+    ap.add_argument("--dts", type=float, nargs="*", default=[1e-2, 5e-3, 2.5e-3, 1e-3, 5e-4],
+                    help="jaxdrill steps [s] (none: only the reference and the baselines)")
+    ap.add_argument("--rtols", type=float, nargs="*", default=[1e-4, 1e-5, 1e-6])
+    ap.add_argument("--rk-steps", type=float, nargs="*", default=[1e-3, 5e-4])
     ap.add_argument("--rpm", type=float, default=None,
                     help="surface speed [rpm] (default: core.py's 50 rpm)")
     ap.add_argument("--no-baselines", action="store_true")
