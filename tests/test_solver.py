@@ -102,7 +102,7 @@ def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_at_its_order(kind
     vector_field``, or ``jaxdrill.control.vector_field`` with a controlled top drive), which
     calls the same force balance as the implicit step. The default step (two-stage SDIRK) is
     second order: the error falls about 4x per halving of dt (measured 4.6 for the core case,
-    up to 6.5 for the fluid case's surface torque); the first-order scheme
+    4.0-4.1 for the fluid case over 4 -> 1 ms); the first-order scheme
     (``SemiImplicit(order=1)``: backward Euler in the dissipative forces) halves it. Cases: the
     core model, rock-surface transport cells, a mud motor, a PI top drive, the fluid drag with
     pumps on (:func:`_radau_case`)."""
@@ -111,20 +111,22 @@ def test_agrees_with_scipy_radau_on_the_same_rhs_and_converges_at_its_order(kind
     ref = _radau(vf, chan, y0, (model, drive, ctl), 8.0, ts)
     assert float(jnp.max(ref["wob"])) > 1e4  # the case really drills
     errs = {}
-    for dt in (2e-3, 1e-3):  # one step bound for both: one compilation
+    # With pumps on, single halvings scatter (2 -> 1 ms: WOB 2.6, hookload 2.9; 1 -> 0.5 ms:
+    # 4.2, 4.1; 4 -> 2 ms: 6.5, 6.0), so that case is measured over two halvings, 4 -> 1 ms
+    # (measured 4.0-4.1 per halving on every channel)
+    coarse = 4e-3 if kind == "fluid" else 2e-3
+    for dt in (coarse, 1e-3):  # one step bound for both: one compilation
         r = jd.simulate(model, drive, 8.0, dt=dt, y0=y0, ts=ts, control=ctl,
                         solver=jd.SemiImplicit(order=order), max_steps=8192)
         errs[dt] = {k: float(jnp.max(jnp.abs(r.channels[k] - ref[k])) / jnp.max(jnp.abs(ref[k])))
                     for k in keys}
+    halvings = round(np.log2(coarse / 1e-3))
     for k, e in errs[1e-3].items():
         assert e < (5e-3 if order == 1 else 5e-4), (k, e)
         # the error ratio per halving is 2^order (a channel whose leading error term happens to
-        # be small converges faster over this range: at most twice that). With pumps on, WOB
-        # and hookload converge at 2.6 and 2.9 per halving (measured): part of the fluid path
-        # is below second order (an open item of issue 18), so that case asserts more than
-        # first order only
-        low = 0.7 * 2 ** order if kind != "fluid" else 2.3
-        assert low <= errs[2e-3][k] / e <= 2.0 * 2 ** order, (k, errs)
+        # be small converges faster over this range: at most twice that)
+        ratio = (errs[coarse][k] / e) ** (1.0 / halvings)
+        assert 0.7 * 2 ** order <= ratio <= 2.0 * 2 ** order, (k, ratio, errs)
 
 
 def _stick_slip_reference(k, c, m, g_along, fn, v_block, mu_s, mu_k, v_cs, u0, t_end):
