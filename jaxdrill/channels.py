@@ -186,7 +186,15 @@ def warn_if_buckled(result, stacklevel: int = 2) -> bool:
     if ch is None or isinstance(ch, jax.core.Tracer):
         return False
     state = np.asarray(ch)
-    if state.ndim != 2 or not np.any(state >= 1):
+    if state.ndim != 2:
+        return False
+    # samples after a failed solve are inf (diffrax fills them): not a buckled string
+    finite = np.all(np.isfinite(state), axis=1)
+    md_ch = result.channels.get("element_md")
+    if md_ch is not None:
+        finite &= np.all(np.isfinite(np.asarray(md_ch)), axis=1)
+    state = np.where(finite[:, None], state, 0)
+    if not np.any(state >= 1):
         return False
     ti, ei = np.argwhere(state >= 1)[0]
     ratio = result.channels.get("element_compression_ratio")

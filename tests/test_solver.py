@@ -1,6 +1,7 @@
 """The semi-implicit solver against independent references: scipy on the same right-hand side,
 an event-based non-smooth stick-slip solution, finite differences for gradients."""
 
+import warnings
 from pathlib import Path
 
 import diffrax
@@ -272,15 +273,46 @@ def test_traced_program_does_not_grow_with_element_count():
     assert n5 == count(200)
 
 
+@pytest.mark.slow
+def test_hookload_and_wob_carry_no_step_offset_with_the_default_step():
+    """Issue 18's hookload offset: the Hebron-like string in a vertical hole, rotating at
+    120 rpm and drilling at 27 m/h for 40 s (the bit tags bottom at once). Reference: the
+    same run at dt 0.5 ms (the dt -> 0 limit). The first-order step carries a first-order
+    offset in the last 10 s's mean hookload and WOB (measured -112 / -56 / -22 N hookload and
+    -89 / -44 / -18 N WOB at 5 / 2.5 / 1 ms, against dt 0.25 ms); the second-order default
+    removes it (-0.02 / -0.01 / 0.00 N)."""
+    from jaxdrill.examples import hebron_string
+
+    well = straight_well(0.0, 4000.0, si(12.25, "in"), mud_density=1200.0)
+    m0 = jd.build_model(hebron_string(3), well, ccs=si(20, "ksi"))
+    model, y0 = place(m0, hole_depth=float(m0.nominal_bit_depth) + 0.05)
+    drive = jd.drive_from_phases([jd.Phase("drill", 40.0, si(27, "m_per_h"), si(120, "rpm"),
+                                           ramp=5.0)])
+
+    def late_means(dt, order=2):
+        r = jd.simulate(model, drive, 40.0, dt=dt, y0=y0, save_every=0.5,
+                        solver=jd.SemiImplicit(order=order), channels=("hookload", "wob"))
+        return np.array([float(np.mean(np.asarray(r.channels[k])[-20:]))
+                         for k in ("hookload", "wob")])
+
+    ref = late_means(5e-4)
+    assert abs(late_means(5e-3) - ref).max() < 0.5  # [N], of ~9e5 N hookload, ~4e4 N WOB
+    assert (abs(late_means(5e-3, order=1) - ref) > 20.0).all()  # the offset the test guards
+
+
 def test_failed_solve_says_why_and_throw_false_returns_the_code():
     model, y0 = place(hebron_like(), hole_depth=2600.0)
     drive = jd.drive_from_phases([jd.Phase("drill", 5.0, 0.01, 12.0, ramp=1.0)])
     starved = jd.SemiImplicit(max_iterations=1)
     with pytest.raises(jd.SolveError, match="did not converge"):
         jd.simulate(model, drive, 5.0, y0=y0, solver=starved)
-    r = jd.simulate(model, drive, 5.0, y0=y0, solver=starved, throw=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = jd.simulate(model, drive, 5.0, y0=y0, solver=starved, throw=False)
     assert not bool(r.ok)
     assert "reduce dt" in r.message
+    # the samples after the failure are inf: no buckling warning read off them
+    assert not [w for w in caught if "buckling" in str(w.message)], caught
 
 
 @pytest.mark.slow
