@@ -193,7 +193,7 @@ def _compile(pset: ParamSet, channels, dt, t_end, prior_idx=()) -> dict:
         return jnp.concatenate([tail(ch, ok, z, b), prior_rows(z, pr)]), (ch, ok)
 
     fwd = diffrax.ForwardMode()
-    rev = diffrax.RecursiveCheckpointAdjoint()
+    rev = None  # jaxdrill.simulate's reverse-mode default (every step kept: see its docs)
 
     def data_jac(z, model, b: Batch):
         """(Jacobian, residual): one forward-mode pass through the simulation for the

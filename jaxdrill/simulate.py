@@ -205,16 +205,14 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
                              "of t1 / dt)")
         # eager runs (concrete inputs: nothing to differentiate) round the bound up to a
         # power of two, so runs of similar length share one compilation; a traced solve keeps
-        # it tight: reverse-mode gradients (RecursiveCheckpointAdjoint, default checkpoints)
-        # came out wrong by up to 18 % with max_steps = 8191 or 8192 for a 5000-step solve,
-        # right with 5016 and 6016 (tests/test_solver.py::test_gradients_match_central_finite_
-        # differences); the primal and forward mode were right in all
+        # it tight (reverse mode keeps every one of max_steps steps: _default_adjoint)
         bound = int(math.ceil(t1 / dt)) + 16 if fixed else 10**6
         max_steps = _pow2(bound) if fixed and eager else bound
     if check and concrete and n_out is not None:
         sanity.check_run(model, t1, dt, n_out, n_per_element=_n_element_channels(
             channels_fn, y0, args))
-    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if adjoint is None:
+        adjoint = _default_adjoint(fixed and not eager, max_steps, y0)
     solve = _Solve(term, solver, controller, adjoint, channels_fn, args)
     if eager and n_out is not None:
         segments = _segments(float(t1), float(dt), ts, 50 if progress and fixed else 1)
@@ -234,6 +232,41 @@ def simulate(model: Model, drive: Drive, t1: float, *, dt: float = 5e-3, save_ev
         res = _raise_if_failed(res)
     warn_if_buckled(res)  # an element compressed above its critical sinusoidal load
     return res
+
+
+# memory allowed for keeping every step of a differentiable solve (see _default_adjoint)
+ALL_STEPS_BYTES = 512 * 1024**2
+
+
+def _default_adjoint(traced_fixed: bool, max_steps: int, y0):
+    """The reverse-mode adjoint of a solve: ``RecursiveCheckpointAdjoint`` keeping every step
+    (``checkpoints = max_steps``) where that fits in :data:`ALL_STEPS_BYTES`.
+
+    equinox's recursive checkpointing (the default ``checkpoints=None``) returns wrong
+    reverse-mode gradients for some step counts when the solve saves at ``ts`` (equinox
+    0.13.8 / diffrax 0.7.2; measured: a damped oscillator under plain Euler, 51 saves, tight
+    ``max_steps`` = steps + 16, wrong by 17 % at 3500 and 3750 steps and right at every
+    other multiple of 250 from 500 to 8000; a 5000-step solve wrong with 113 or 127
+    checkpoints; ``experiments/benchmarks/checkpoint_gradient_bug.py``). Keeping every step
+    takes equinox's special case, which recomputes nothing and was right in every case tried.
+    Eager solves are not differentiated: they keep the default (one compiled program with
+    the solves that are). Above the memory bound the default comes back, with a warning."""
+    if not traced_fixed:
+        return diffrax.RecursiveCheckpointAdjoint()
+    per_step = 4 * sum(int(np.prod(x.shape)) * jnp.dtype(x.dtype).itemsize
+                       for x in jax.tree.leaves(y0)) + 1024
+    if max_steps * per_step <= ALL_STEPS_BYTES:
+        return diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
+    import warnings
+
+    warnings.warn(
+        f"jaxdrill.simulate: {max_steps} steps are too many to keep every step for reverse-"
+        f"mode gradients (about {max_steps * per_step / 1e9:.1f} GB); recursive checkpointing "
+        "is used instead, whose gradients equinox gets wrong for some step counts (see "
+        "jaxdrill.simulate._default_adjoint). Check such a gradient against "
+        "adjoint=diffrax.ForwardMode() with jax.jacfwd, or shorten the solve.",
+        RuntimeWarning, stacklevel=3)
+    return diffrax.RecursiveCheckpointAdjoint()
 
 
 def _traced(x) -> bool:

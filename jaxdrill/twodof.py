@@ -65,7 +65,7 @@ import jax.numpy as jnp
 
 from . import config
 from .config import ConfigError, Field
-from .simulate import Result, SolveError, _raise_if_failed
+from .simulate import Result, SolveError, _default_adjoint, _raise_if_failed, _traced
 
 __all__ = [
     "TwoDOF", "TwoDOFDrive", "TwoDOFSemiImplicit", "TwoDOFScenario", "TwoDOFResult",
@@ -559,7 +559,8 @@ def simulate_twodof(params: TwoDOF, drive: TwoDOFDrive, t1: float, *, dt: float 
         diffrax.ODETerm(vector_field), solver, t0=0.0, t1=t1, dt0=dt, y0=y0,
         args=(params, drive), saveat=diffrax.SaveAt(ts=ts, fn=fn),
         stepsize_controller=controller, max_steps=max_steps, throw=False,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
+        adjoint=_default_adjoint(fixed and _traced((params, drive, y0, t1, dt)), max_steps, y0)
+        if adjoint is None else adjoint)
     res = TwoDOFResult(ts=ts, channels=sol.ys, result=sol.result,
                        stats={"num_steps": sol.stats["num_steps"]})
     if throw:

@@ -122,6 +122,21 @@ def test_rerun_resumes_and_a_changed_sweep_is_refused_or_fresh(files, first_run,
     assert "2 chunks computed, 0 read" in capsys.readouterr().out
 
 
+def test_dask_option_runs_the_chunks_on_a_cluster_with_the_same_table(files, first_run):
+    """``--dask ADDRESS``: the chunks run on a Dask cluster (here an in-process one) and the
+    table equals the local run's."""
+    distributed = pytest.importorskip("distributed")
+    out, df = first_run
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert main(["sweep", str(files / "sweep.toml"), "--out", str(files / "on_dask"),
+                     "--no-progress", "--no-plots", "--format", "csv",
+                     "--dask", cluster.scheduler_address]) == 0
+    dist = pd.read_csv(files / "on_dask" / "sweep.csv", keep_default_na=False,
+                       na_values=["nan", ""])
+    pd.testing.assert_frame_equal(dist, df, check_exact=False, rtol=1e-12)
+
+
 def test_sweep_file_errors_name_the_field(files):
     cases = {
         'path = "friction.mu_k_opn"': "is not a field of [friction]",

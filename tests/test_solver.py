@@ -243,6 +243,45 @@ def test_gradients_match_central_finite_differences(grad_case, mode):
     np.testing.assert_allclose(g, fd, rtol=1e-4)
 
 
+def test_reverse_mode_keeps_every_step_where_it_fits():
+    """The default adjoint of a traced fixed-step solve keeps every step (equinox's recursive
+    checkpointing gets some step counts wrong: jaxdrill.simulate._default_adjoint); an eager
+    solve keeps the default; above the memory bound the default comes back with a warning."""
+    from jaxdrill.simulate import ALL_STEPS_BYTES, _default_adjoint
+
+    y0 = jd.State(*(jnp.zeros(63),) * 4, s=jnp.asarray(0.0))
+    assert _default_adjoint(True, 6016, y0).checkpoints == 6016
+    assert _default_adjoint(False, 6016, y0).checkpoints is None
+    too_many = ALL_STEPS_BYTES // (4 * 8 * (4 * 63 + 1)) + 1
+    with pytest.warns(RuntimeWarning, match="too many to keep every step"):
+        assert _default_adjoint(True, too_many, y0).checkpoints is None
+
+
+@pytest.mark.slow
+def test_reverse_mode_with_a_loose_step_bound_matches_forward_mode():
+    """The case that exposed equinox's checkpointing error: grad_case over 25 s (5000 steps)
+    with max_steps = 8192, whose default 127 checkpoints gave d loss / d μ_s 19 % off forward
+    mode (measured: maxrel 0.189 with RecursiveCheckpointAdjoint(); 8e-12 keeping every
+    step). Reference: forward mode (diffrax.ForwardMode, jax.jacfwd) at the tight bound."""
+    model, y0 = place(hebron_like(v_stribeck=0.5), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 25.0, si(27, "m_per_h"), si(120, "rpm"),
+                                           ramp=4.0)])
+    names = ("mu_k_open", "mu_s_open", "c_bh_tangential", "k_wob")
+
+    def loss(scale, adjoint=None, max_steps=None):
+        m = eqx.tree_at(lambda m: [getattr(m, n) for n in names], model,
+                        [getattr(model, n) * s for n, s in zip(names, scale)])
+        r = jd.simulate(m, drive, 25.0, y0=y0, save_every=0.5, adjoint=adjoint,
+                        max_steps=max_steps)
+        return (jnp.mean(r.surface_torque) / 1e4 + jnp.mean(r.hookload) / 1e6
+                + jnp.mean(r.wob) / 1e4 + jnp.mean(r.bit_speed))
+
+    x0 = jnp.ones(4)
+    fwd = jax.jit(jax.jacfwd(lambda s: loss(s, diffrax.ForwardMode())))(x0)
+    rev = jax.jit(jax.grad(lambda s: loss(s, max_steps=8192)))(x0)
+    np.testing.assert_allclose(rev, fwd, rtol=1e-8)
+
+
 # -- structure ------------------------------------------------------------------------------
 def _count_eqns(jaxpr):
     """Equations in a jaxpr, including those of nested jaxprs (loops, conditionals, calls)."""
