@@ -144,7 +144,9 @@ def test_normal_force_derivative_matches_the_plain_formula():
     assert abs(float(t[i])) > 1e-4 * float(ours(*args)[i])
 
 
-@pytest.mark.parametrize("on_bottom, fluid", [(True, False), (False, False), (True, True)])
+@pytest.mark.parametrize("on_bottom, fluid", [
+    pytest.param(True, False, marks=pytest.mark.slow),  # (the fast tier: on bottom with fluid)
+    (False, False), (True, True)])
 def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom, fluid):
     """The implicit step's block-tridiagonal Newton matrix (the spring chain's constant part plus
     jaxdrill.forces.local_jacobian) equals jax.jacfwd of the step's residual (the force balance

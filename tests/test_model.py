@@ -86,18 +86,29 @@ def _straight_model(**kw):
     return string, jd.build_model(string, well, **kw)
 
 
+class _Runs(dict):
+    """The straight-hole runs by name, each simulated when first asked for (the fast tier
+    needs only "rotate")."""
+
+    def __init__(self, model, y0):
+        super().__init__()
+        self.model, self.y0 = model, y0
+
+    def __missing__(self, name):
+        v, rpm = {"pick_up": (-0.2, 0.0), "slack_off": (0.2, 0.0),
+                  "rotate": (0.0, si(100.0, "rpm"))}[name]
+        op = {"pick_up": "pooh", "slack_off": "rih", "rotate": "rotate_off_bottom"}[name]
+        drive = jd.drive_from_phases([jd.Phase(op, 40.0, v, rpm, ramp=5.0)])
+        self[name] = jd.simulate(self.model, drive, 40.0, y0=self.y0, save_every=0.5)
+        return self[name]
+
+
 @pytest.fixture(scope="module")
 def straight_runs():
     string, model = _straight_model()
     model, y0 = place(model, hole_depth=2500.0)
     w_l = string.air_weight * (1 - 1200.0 / 7840.0)
-    runs = {}
-    for name, v, rpm in (("pick_up", -0.2, 0.0), ("slack_off", 0.2, 0.0),
-                         ("rotate", 0.0, si(100.0, "rpm"))):
-        op = {"pick_up": "pooh", "slack_off": "rih", "rotate": "rotate_off_bottom"}[name]
-        drive = jd.drive_from_phases([jd.Phase(op, 40.0, v, rpm, ramp=5.0)])
-        runs[name] = jd.simulate(model, drive, 40.0, y0=y0, save_every=0.5)
-    return w_l, model, runs
+    return w_l, model, _Runs(model, y0)
 
 
 @pytest.mark.slow

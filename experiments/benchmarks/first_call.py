@@ -103,9 +103,11 @@ def main(argv=None):
         again = _spawn(args, cache)
     for name, r in (("cold", cold), ("warm cache", again)):
         sp = r["first_call_spent_s"]
-        print(f"{name + ':':<11} import {r['import_s']:.1f} s, first call {r['first_s']:.1f} s "
-              f"(tracing {sp['trace']:.2f} s, lowering {sp['lower']:.2f} s, compiling or "
-              f"reading back {sp['compile']:.2f} s), warm call {r['warm_s']:.2f} s", flush=True)
+        print(f"{name + ':':<11} import {r['import_s']:.1f} s, first call {r['first_s']:.2f} s "
+              f"= warm call {r['warm_s']:.2f} s + {r['first_s'] - r['warm_s']:.2f} s before "
+              f"running (JAX's events, which nest and overlap: tracing {sp['trace']:.2f} s, "
+              f"lowering {sp['lower']:.2f} s, compiling or reading back {sp['compile']:.2f} s)",
+              flush=True)
 
     import jax
     import numpy as np
