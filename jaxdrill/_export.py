@@ -174,6 +174,8 @@ def call(name: str, fn, *args):
         return fn(*args)
     key = hashlib.sha256(f"{name}|{_environment()}|{text}".encode()).hexdigest()[:40]
     dyn = [a for a in arrays if a is not None]
+    if key in _memory and _memory[key] is None:  # could not be exported: the plain call
+        return fn(*args)
     program = _memory.get(key) or _load(key)
     if program is None:
         names = []
@@ -193,6 +195,7 @@ def call(name: str, fn, *args):
             exported = jax.export.export(jax.jit(flat))(
                 *[jax.ShapeDtypeStruct(a.shape, a.dtype) for a in dyn])
         except Exception:  # a host callback, an unsupported primitive: no stored program
+            _memory[key] = None  # (not tried again in this process)
             return fn(*args)
         program = (exported, list(names))
         _save(key, exported, program[1])

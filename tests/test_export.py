@@ -115,6 +115,11 @@ def test_plain_call_when_the_program_cannot_be_exported_or_exports_are_off(store
     out, rest = _export.call("test.callback", with_callback, box, x)
     np.testing.assert_array_equal(out["y"], [2.0, 6.0])
     assert rest == () and not list(store.glob("*.bin"))
+    # not tried again in this process: the second call goes straight to the function
+    with monkeypatch.context() as m:
+        m.setattr(jax.export, "export", lambda *a, **k: pytest.fail("export retried"))
+        out, _ = _export.call("test.callback", with_callback, box, 2 * x)
+    np.testing.assert_array_equal(out["y"], [4.0, 12.0])
     monkeypatch.setenv("JAXDRILL_EXPORTS", "0")
     out, _ = _export.call("test.f", f, box, x)
     np.testing.assert_array_equal(out["z"], [1.0, 4.0])
