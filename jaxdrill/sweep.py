@@ -120,17 +120,17 @@ def _called_sources(fn, limit: int = 200) -> list:
     while todo and len(seen) < limit:
         f = todo.pop()
         f = getattr(f, "__func__", f)  # bound methods
+        if id(f) in seen:
+            continue
+        seen.add(id(f))
         if isinstance(f, functools.partial):
             todo.append(f.func)
             continue
-        if not isinstance(f, types.FunctionType) or id(f) in seen:
-            if not isinstance(f, types.FunctionType) and callable(f) and id(f) not in seen:
-                seen.add(id(f))
-                call = getattr(type(f), "__call__", None)
-                if isinstance(call, types.FunctionType) and _is_user_code(call):
-                    todo.append(call)  # a callable object of the user's: its __call__
+        if not isinstance(f, types.FunctionType):  # a callable object: its class's __call__
+            call = getattr(type(f), "__call__", None)
+            if isinstance(call, types.FunctionType) and _is_user_code(call):
+                todo.append(call)
             continue
-        seen.add(id(f))
         try:
             out.append(inspect.getsource(f))
         except (OSError, TypeError):
