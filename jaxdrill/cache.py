@@ -14,8 +14,10 @@ jaxdrill switches both on at import, for the whole process:
 - off: ``JAXDRILL_CACHE=0`` (or ``off``/``false``/``no``);
 - left alone when JAX is already told where to cache (``JAX_COMPILATION_CACHE_DIR`` or
   ``jax.config.jax_compilation_cache_dir`` set by the user);
-- executables that took at least ``JAXDRILL_CACHE_MIN_COMPILE_S`` (default 0.05 s) to
-  compile are written, so the many small programs of one run are kept too; when the
+- executables that took at least ``JAXDRILL_CACHE_MIN_COMPILE_S`` (default 0: all) to
+  compile are written, so the many small programs of one run are kept too (building the
+  63-element benchmark model runs ~70 of them, each under 0.05 s: 3.2-3.7 s in a new process
+  with a threshold of 0.05 s or more, 0.9-1.1 s with 0, measured 2026-12-18); when the
   ``filelock`` package is installed the folder is bounded to ``JAXDRILL_CACHE_MAX_BYTES``
   (default 2 GiB; least recently used entries go), else it grows until cleared.
 
@@ -38,7 +40,7 @@ from pathlib import Path
 __all__ = ["configure", "status", "directory", "clear", "OFF_VALUES"]
 
 OFF_VALUES = ("0", "off", "false", "no")
-MIN_COMPILE_S = 0.05
+MIN_COMPILE_S = 0.0
 MAX_BYTES = 2 * 1024**3
 
 _state = {"enabled": False, "directory": None, "reason": ""}

@@ -42,9 +42,10 @@ Error control: fixed steps (chosen by the convergence study in ``experiments/``)
 last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
 ``RESULTS.nonlinear_max_steps_reached`` (the solve fails with that reason, never silently).
 
-Derivatives. Newton iterates on constants; one more update x₁ = x* − A⁻¹ R(x*) is taken with
-everything differentiable and A held constant, so its tangent is the implicit-function one,
-ẋ₁ = −A⁻¹ Ṙ. The linear solve has its own JVP (:func:`block_tridiagonal_solve`): the tangent
+Derivatives. Newton's root x* has a custom JVP (:func:`_newton_root`): the tangent of one
+more update x* − A⁻¹ R(x*) with x* and A held constant, the implicit-function one ẋ* = −A⁻¹ Ṙ.
+Only a derivative program carries that update; a plain solve compiles and runs the Newton
+loop alone. The linear solve has its own JVP (:func:`block_tridiagonal_solve`): the tangent
 right-hand sides reuse the block factors, in a sweep that is unrolled for short strings. A
 forward-mode Jacobian (``jax.jacfwd`` with ``diffrax.ForwardMode``, as the calibration uses)
 pushes all its tangents through that one update per step; at N = 20 on a CPU, 20 tangents cost
@@ -447,18 +448,15 @@ def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) 
                                    finish))
 
 
-def _solve(build, args, model, max_iterations, rtol, atol):
-    """Newton on constants for the equation ``build(*args)``, then one differentiable update
-    (implicit-function derivatives). Returns (new state, err)."""
-    const = jax.lax.stop_gradient(args)
-    x0, z0, _, _, update_c, _, tols = build(*const)
-    r = jax.lax.stop_gradient(model.contact_radius)
+def _newton_loop(build, args, max_iterations, rtol, atol):
+    """Newton's method for the equation ``build(*args)`` (no derivatives): (x*, z*, err), err
+    the last update in units of the tolerance."""
+    x0, z0, _, _, update, _, tols = build(*args)
+    model = args[0]
+    r = model.contact_radius
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
-    guard = jax.lax.stop_gradient(guard)
-    tol_a = jax.lax.stop_gradient(jnp.stack([jnp.asarray(t[0], float) for t in tols])
-                                  if tols else jnp.zeros(0))
-    tol_r = jax.lax.stop_gradient(jnp.stack([jnp.asarray(t[1], float) for t in tols])
-                                  if tols else jnp.zeros(0))
+    tol_a = (jnp.stack([jnp.asarray(t[0], float) for t in tols]) if tols else jnp.zeros(0))
+    tol_r = (jnp.stack([jnp.asarray(t[1], float) for t in tols]) if tols else jnp.zeros(0))
 
     def err_of(x, dx, z, dz):
         scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r)
@@ -480,18 +478,46 @@ def _solve(build, args, model, max_iterations, rtol, atol):
         restart = (k == switch) & (err > 1.0)
         x = jnp.where(restart, x0, x)
         z = jnp.where(restart, z0, z)
-        dx, dz = update_c(x, z)
+        dx, dz = update(x, z)
         x_new = x + dx
         flip = (x * x_new < 0) & (jnp.abs(x) > guard) & (k < switch)
         x_new = jnp.where(flip, 0.0, x_new)
         return k + 1, x_new, z + dz, err_of(x_new, x_new - x, z + dz, dz)
 
     _, x_star, z_star, err = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf))
-    x_star, z_star = jax.lax.stop_gradient((x_star, z_star))
-    sys_ = build(*args)
-    dx, dz = sys_.newton_update(x_star, z_star)  # differentiable, one more (quadratic) update
-    x1, z1 = x_star + dx, z_star + dz
-    y1, s1 = sys_.finish(x1, z1)
+    return x_star, z_star, err
+
+
+@eqx.filter_custom_jvp
+def _newton_root(args, *, build, max_iterations, rtol, atol):
+    """The root (x*, z*, err) of ``build(*args)`` by :func:`_newton_loop`, with the
+    implicit-function derivative as its JVP (:func:`_newton_root_jvp`)."""
+    return _newton_loop(build, args, max_iterations, rtol, atol)
+
+
+@_newton_root.def_jvp
+def _newton_root_jvp(primals, tangents, *, build, max_iterations, rtol, atol):
+    """ẋ* = −A⁻¹ Ṙ(x*): the tangent of one Newton update at the root with the root held fixed
+    (the Newton matrix A is a constant of the update, and R(x*) ≈ 0). Only the derivative
+    program carries this update; a plain solve compiles the Newton loop alone."""
+    (args,), (t_args,) = primals, tangents
+    x_star, z_star, err = _newton_loop(build, args, max_iterations, rtol, atol)
+
+    def update(a):
+        return build(*a).newton_update(x_star, z_star)
+
+    _, (dx_t, dz_t) = eqx.filter_jvp(update, (args,), (t_args,))
+    return (x_star, z_star, err), (dx_t, dz_t, jnp.zeros_like(err))
+
+
+def _solve(build, args, model, max_iterations, rtol, atol):
+    """The new state of the equation ``build(*args)``: Newton's root (derivatives by the
+    implicit-function theorem, :func:`_newton_root`), then the step's finish. Returns
+    (new state, err)."""
+    del model  # args[0]
+    x1, z1, err = _newton_root(args, build=build, max_iterations=max_iterations, rtol=rtol,
+                               atol=atol)
+    y1, s1 = build(*args).finish(x1, z1)
     finite = jnp.all(jnp.isfinite(x1)) & jnp.all(jnp.isfinite(z1)) & jnp.all(jnp.isfinite(s1))
     return y1, jnp.where(finite, err, jnp.inf)
 
@@ -502,12 +528,11 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     control, :mod:`jaxdrill.control`; y0 is then its ``ControlledState``; ``order`` 2: the
     two-stage SDIRK, 1: the first-order scheme).
 
-    Newton iterates in a ``lax.while_loop`` on constants (no derivative flows through the
-    iterations); the converged velocities then take one more Newton update with everything
-    differentiable. Since the Newton matrix is exact and treated as a constant, that update's
-    derivative is the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for
-    forward and reverse mode alike (stage by stage: the second stage's derivative carries the
-    first's).
+    Newton iterates in a ``lax.while_loop`` (no derivative flows through the iterations); the
+    root's derivative is that of one more Newton update at the root with everything but the
+    root differentiable. Since the Newton matrix is exact and treated as a constant, that is
+    the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for forward and
+    reverse mode alike (stage by stage: the second stage's derivative carries the first's).
 
     Returns (y1, err): ``err`` is the largest last Newton update in units of the tolerance
     (the step converged when err <= 1; inf when the state is not finite).

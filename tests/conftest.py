@@ -1,16 +1,20 @@
 """Settings for the whole test session.
 
 - float64 everywhere (simulation and fitting run in double precision).
-- Compiled programs are released after each test module (``jax.clear_caches``): a worker
-  otherwise keeps every executable of every module it has run (measured: 4-5 GB resident by
-  the end of the fast tier). A program needed again in a later module is read back from the
-  persistent compilation cache (``jaxdrill.cache``) instead of compiled again. A module whose
-  tests each compile their own large program (tests/test_block_solve.py) releases after every
-  test (:func:`release_compiled_programs`).
+- Compiled programs are released after a test when the worker's resident size is above
+  ``JAXDRILL_TEST_RELEASE_ABOVE_GB`` (default 1.0; ``jax.clear_caches``): a worker otherwise
+  keeps every executable of every module it has run (measured: 4-5 GB resident by the end of
+  the fast tier). Releasing only then keeps the many small programs of eager code (one per
+  operation and shape) for the next tests, which otherwise compile them again (about 4000
+  compilations, 140 s of the fast tier, when every module released). A program needed again
+  after a release is read back from the persistent compilation cache (``jaxdrill.cache``,
+  which keeps every program). A test that compiles its own large program releases after
+  itself (:func:`release_compiled_programs`, tests/test_block_solve.py).
 """
 
 import ctypes
 import gc
+import os
 
 import jax
 import pytest
@@ -32,7 +36,24 @@ def release_compiled_programs():
     _malloc_trim()
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _release_after_module():
+def _resident_bytes() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 62  # unknown: release every time
+
+
+# resident size above which the programs compiled so far are released, checked after each
+# test: the largest growth of one test measured ~0.35 GB, so a worker stays under ~1.4 GB
+RELEASE_ABOVE_BYTES = int(float(os.environ.get("JAXDRILL_TEST_RELEASE_ABOVE_GB", "1.0")) * 2**30)
+
+
+@pytest.fixture(autouse=True)
+def _release_when_large():
     yield
-    release_compiled_programs()
+    if _resident_bytes() > RELEASE_ABOVE_BYTES:
+        release_compiled_programs()

@@ -1,6 +1,8 @@
 """The block-tridiagonal solver of the implicit step against a dense solve (numpy), values and
 derivatives (its custom JVP reuses the factors; short strings take an unrolled tangent sweep)."""
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -13,10 +15,10 @@ from jaxdrill import solver
 from jaxdrill.solver import block_tridiagonal_solve
 
 
-@pytest.fixture(autouse=True)
-def _release_after_each_test():
-    """Each test here compiles its own program (a dense Jacobian of the step residual takes
-    ~0.5 GB to compile): release it at once, so a worker stays under 1.5 GB."""
+@pytest.fixture
+def _release_after():
+    """A test that compiles its own large program (a dense Jacobian of the step residual takes
+    ~0.5 GB to compile) releases it at once, so a worker stays under 1.5 GB."""
     yield
     release_compiled_programs()
 
@@ -30,16 +32,16 @@ def _system(n, seed):
 
 
 def _dense(diag, lower, upper):
-    """The (2N, 2N) matrix of row i: diag[i] x_i + lower[i] * x_{i-1} + upper[i] * x_{i+1}."""
+    """The (2N, 2N) matrix of row i: diag[i] x_i + lower[i] * x_{i-1} + upper[i] * x_{i+1}
+    (entry [2i + r, 2j + c] is a[i, r, j, c]; three scatters, differentiable)."""
     n = diag.shape[0]
-    a = jnp.zeros((2 * n, 2 * n))
-    for i in range(n):
-        a = a.at[2 * i:2 * i + 2, 2 * i:2 * i + 2].set(diag[i])
-        if i > 0:
-            a = a.at[2 * i + jnp.arange(2), 2 * (i - 1) + jnp.arange(2)].set(lower[i])
-        if i < n - 1:
-            a = a.at[2 * i + jnp.arange(2), 2 * (i + 1) + jnp.arange(2)].set(upper[i])
-    return a
+    i, k = jnp.arange(n), jnp.arange(2)[None, :]
+    below, above = i[1:, None], i[:-1, None]
+    a = jnp.zeros((n, 2, n, 2), jnp.result_type(diag, lower, upper))
+    a = a.at[i, :, i, :].set(diag)
+    a = a.at[below, k, below - 1, k].set(lower[1:])
+    a = a.at[above, k, above + 1, k].set(upper[:-1])
+    return a.reshape(2 * n, 2 * n)
 
 
 @pytest.mark.parametrize("n", [1, 2, 7, solver.UNROLL_TANGENT_MAX_N + 6])
@@ -47,9 +49,9 @@ def _dense(diag, lower, upper):
 def test_solution_matches_dense_solve(n, m):
     diag, lower, upper = _system(n, n)
     rhs = np.random.default_rng(1).normal(size=(n, 2) if m is None else (n, 2, m))
-    x = block_tridiagonal_solve(jnp.asarray(diag), jnp.asarray(lower), jnp.asarray(upper),
-                                jnp.asarray(rhs))
-    a = np.asarray(_dense(diag, lower, upper))
+    x = jax.jit(block_tridiagonal_solve)(jnp.asarray(diag), jnp.asarray(lower),
+                                         jnp.asarray(upper), jnp.asarray(rhs))
+    a = np.asarray(jax.jit(_dense)(diag, lower, upper))
     ref = np.linalg.solve(a, rhs.reshape(2 * n, -1)).reshape(rhs.shape)
     np.testing.assert_allclose(np.asarray(x), ref, rtol=1e-10, atol=1e-12)
 
@@ -69,20 +71,21 @@ def test_forward_and_reverse_derivatives_match_the_dense_solve(n):
     def dense(d, lo, up, b):
         return jnp.linalg.solve(_dense(d, lo, up), b.reshape(-1)).reshape(b.shape)
 
-    x, dx = jax.jvp(ours, (diag, lower, upper, rhs), dirs)
-    x_ref, dx_ref = jax.jvp(dense, (diag, lower, upper, rhs), dirs)
+    w = jnp.asarray(rng.normal(size=(n, 2)))
+
+    @functools.partial(jax.jit, static_argnums=0)  # one program (op by op: twice as long)
+    def transforms(f, args, dirs, w):
+        return (jax.jvp(f, args, dirs),
+                jax.grad(lambda *a: jnp.sum(w * f(*a)), argnums=(0, 1, 2, 3))(*args),
+                jax.jacfwd(f, argnums=3)(*args))  # batched tangents (what jax.jacfwd sends)
+
+    args = (diag, lower, upper, rhs)
+    ((x, dx), g, jac), ((x_ref, dx_ref), g_ref, jac_ref) = (
+        transforms(f, args, dirs, w) for f in (ours, dense))
     np.testing.assert_allclose(x, x_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(dx, dx_ref, rtol=1e-9, atol=1e-11)
-    w = jnp.asarray(rng.normal(size=(n, 2)))
-    g = jax.grad(lambda *a: jnp.sum(w * ours(*a)), argnums=(0, 1, 2, 3))(
-        diag, lower, upper, rhs)
-    g_ref = jax.grad(lambda *a: jnp.sum(w * dense(*a)), argnums=(0, 1, 2, 3))(
-        diag, lower, upper, rhs)
     for a, b_ in zip(g, g_ref):
         np.testing.assert_allclose(a, b_, rtol=1e-9, atol=1e-11)
-    # batched tangents (what jax.jacfwd sends) agree too
-    jac = jax.jacfwd(ours, argnums=3)(diag, lower, upper, rhs)
-    jac_ref = jax.jacfwd(dense, argnums=3)(diag, lower, upper, rhs)
     np.testing.assert_allclose(jac, jac_ref, rtol=1e-9, atol=1e-11)
 
 
@@ -116,6 +119,7 @@ def test_normal_force_derivative_matches_the_plain_formula():
         return soft_string_normal_force(mean_tension(ten, wob), geo.dtangent,
                                         m.weight[:, None] * geo.glat)
 
+    ours, plain = jax.jit(ours), jax.jit(plain)  # op by op took 10 s
     args = (u, ten, wob, model.weight, model.geo_tangent)
     np.testing.assert_allclose(ours(*args), plain(*args), rtol=1e-12)
     for argnums in [(0, 1, 2, 3), (0, 1, 2, 3, 4)]:
@@ -147,6 +151,7 @@ def test_normal_force_derivative_matches_the_plain_formula():
 @pytest.mark.parametrize("on_bottom, fluid", [
     pytest.param(True, False, marks=pytest.mark.slow),  # (the fast tier: on bottom with fluid)
     (False, False), (True, True)])
+@pytest.mark.usefixtures("_release_after")
 def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom, fluid):
     """The implicit step's block-tridiagonal Newton matrix (the spring chain's constant part plus
     jaxdrill.forces.local_jacobian) equals jax.jacfwd of the step's residual (the force balance
@@ -174,11 +179,18 @@ def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom, flu
                                            flow=0.05 if fluid else 0.0)])
     t0, t1 = jnp.asarray(1.0), jnp.asarray(1.005)
     h_step = 0.005
-    sys_ = _system(model, drive, None, t0, t1, y0, sample_drive(drive, t0, t1))
-    x = sys_.x0 + jnp.asarray(rng.normal(0, 1e-3, sys_.x0.shape))
-    dense = jax.jacfwd(lambda xx: sys_.residual(xx.reshape(-1, 2), sys_.z0)[0].ravel())(
-        x.ravel())
-    diag, lower, upper = sys_.matrix(x)
+    noise = jnp.asarray(rng.normal(0, 1e-3, (model.n, 2)))
+
+    @eqx.filter_jit  # one program (op by op, the Jacobian took ~10 s)
+    def jacobians(model, drive, y0):
+        sys_ = _system(model, drive, None, t0, t1, y0, sample_drive(drive, t0, t1))
+        x = sys_.x0 + noise
+        dense = jax.jacfwd(lambda xx: sys_.residual(xx.reshape(-1, 2), sys_.z0)[0].ravel())(
+            x.ravel())
+        return x, dense, sys_.matrix(x)
+
+    x, dense, (diag, lower, upper) = jacobians(model, drive, y0)
+    diag, lower, upper = np.asarray(diag), np.asarray(lower), np.asarray(upper)
     n = model.n
     full = np.zeros((2 * n, 2 * n))
     for i in range(n):

@@ -33,11 +33,11 @@ def _flat(f):
 
 @pytest.mark.parametrize("argnums", [(0,), (2, 3), (0, 1, 2, 3, 4), (4,)])
 def test_jacfwd_jacrev_and_values_match_plain_autodiff(argnums):
-    for a, b in zip(fast(*ARGS), law(*ARGS)):
+    for a, b in zip(jax.jit(fast)(*ARGS), jax.jit(law)(*ARGS)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    for mode in (jax.jacfwd, jax.jacrev):
-        got = mode(_flat(fast), argnums=argnums)(*ARGS)
-        want = mode(_flat(law), argnums=argnums)(*ARGS)
+    for mode in (jax.jacfwd, jax.jacrev):  # compiled (op by op each check took seconds)
+        got = jax.jit(mode(_flat(fast), argnums=argnums))(*ARGS)
+        want = jax.jit(mode(_flat(law), argnums=argnums))(*ARGS)
         for g, w_ in zip(got, want):
             np.testing.assert_allclose(np.asarray(g), np.asarray(w_), rtol=1e-12, atol=1e-12)
 
@@ -46,11 +46,12 @@ def test_second_derivative_and_vmap():
     def loss(f):
         return lambda x: jnp.sum(f(x, *ARGS[1:])[0] ** 2)
 
-    np.testing.assert_allclose(np.asarray(jax.hessian(loss(fast))(ARGS[0])),
-                               np.asarray(jax.hessian(loss(law))(ARGS[0])), rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(jax.jit(jax.hessian(loss(fast)))(ARGS[0])),
+                               np.asarray(jax.jit(jax.hessian(loss(law)))(ARGS[0])),
+                               rtol=1e-10)
     batch = jnp.stack([ARGS[0], 2 * ARGS[0]])
-    got = jax.vmap(jax.grad(loss(fast)))(batch)
-    want = jax.vmap(jax.grad(loss(law)))(batch)
+    got = jax.jit(jax.vmap(jax.grad(loss(fast))))(batch)
+    want = jax.jit(jax.vmap(jax.grad(loss(law))))(batch)
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-10,
                                atol=1e-12 * float(jnp.max(jnp.abs(want))))
 
@@ -62,6 +63,7 @@ def test_contact_forces_derivative_matches_central_difference():
     v = jnp.linspace(-0.05, 0.05, model.n)
     w = jnp.linspace(0.5, 3.0, model.n)
 
+    @jax.jit  # one program (op by op: ~4 s)
     def f(s):  # along a direction in (fn, v, w, mu_k)
         g = geo._replace(mu_k=geo.mu_k * (1 + 0.1 * s))
         return jnp.concatenate(contact_forces(model, g, fn * (1 + 0.2 * s), v + 0.01 * s,
@@ -81,14 +83,15 @@ def test_interp_profile_matches_jnp_interp_in_value_and_derivative(knots):
     fp = jnp.asarray(np.linspace(2.0, 5.0, len(knots)) ** 2)
     gp = jnp.asarray(np.linspace(7.0, 1.0, len(knots)))
     x = jnp.asarray(np.r_[np.linspace(-200.0, 3000.0, 41), knots])  # outside, inside, at knots
+    ours, plain = jax.jit(interp_profile), jax.jit(jnp.interp)  # (op by op: ~6 s a case)
     for v in (fp, gp):  # rounding apart
-        np.testing.assert_allclose(np.asarray(interp_profile(x, xp, v)),
-                                   np.asarray(jnp.interp(x, xp, v)), rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(ours(x, xp, v)), np.asarray(plain(x, xp, v)),
+                                   rtol=1e-14)
     off = x[~np.isin(np.asarray(x), knots)]  # derivatives away from the kinks
     for arg in (0, 2):
-        got = jax.jacfwd(interp_profile, argnums=arg)(off, xp, fp)
-        want = jax.jacfwd(jnp.interp, argnums=arg)(off, xp, fp)
+        got = jax.jit(jax.jacfwd(interp_profile, argnums=arg))(off, xp, fp)
+        want = jax.jit(jax.jacfwd(jnp.interp, argnums=arg))(off, xp, fp)
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-12, atol=1e-15)
-    g = jax.grad(lambda f: jnp.sum(interp_profile(off, xp, f) ** 2))(fp)
-    np.testing.assert_allclose(np.asarray(g), np.asarray(
-        jax.grad(lambda f: jnp.sum(jnp.interp(off, xp, f) ** 2))(fp)), rtol=1e-12)
+    g = jax.jit(jax.grad(lambda f: jnp.sum(interp_profile(off, xp, f) ** 2)))(fp)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(jax.jit(
+        jax.grad(lambda f: jnp.sum(jnp.interp(off, xp, f) ** 2)))(fp)), rtol=1e-12)

@@ -4,6 +4,7 @@ count, step and noise than the estimator uses (no inverse crime)."""
 import dataclasses
 import json
 
+import equinox as eqx
 import numpy as np
 import pytest
 
@@ -118,7 +119,7 @@ def test_cli_estimate_tracks_stick_slip_on_a_short_log(short_case):
     df = pd.read_csv(d / "out" / "estimate.csv", index_col=0)
     m, y0 = jd.place(sc.model)
     drive = sc.drive
-    hl_model = float(surface_channels(0.0, y0, (m, drive))["hookload"])
+    hl_model = float(eqx.filter_jit(surface_channels)(0.0, y0, (m, drive))["hookload"])
     offset = float(res.hookload[0]) - hl_model
     assert df["hookload_bias"].iloc[5] == pytest.approx(offset, abs=2e3)
     assert (d / "out" / "estimate.png").stat().st_size > 20_000

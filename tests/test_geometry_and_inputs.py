@@ -1,5 +1,6 @@
 """Trajectory, drive schedules, units and input validation."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -85,7 +86,8 @@ def test_schedule_integral_is_the_exact_integral():
         jd.Phase("pooh_rotate", 15.0, -0.02, 5.0, ramp=2.0),
     ])
     for sched in (drive.block_velocity, drive.rotary_speed):
-        f = lambda t, s=sched: float(s(t))  # noqa: E731
+        value = jax.jit(lambda t, s=sched: s(t))  # one program (quad calls it ~10^3 times)
+        f = lambda t: float(value(t))  # noqa: E731
         for t in (3.0, 29.0, 41.5, 63.0, 80.0):
             ref, _ = quad(f, 0.0, t, limit=400, points=[7.0, 30.0, 33.0, 50.0, 52.0])
             assert float(sched.integral(t)) == pytest.approx(ref, abs=1e-7)

@@ -25,7 +25,7 @@ def test_hanging_hookload_equals_buoyed_weight():
     well = straight_well(0.0, 3000.0, mud_density=1400.0)
     model, y0 = place(jd.build_model(string, well), hole_depth=1700.0)
     drive = jd.drive_from_phases([jd.Phase("stop", 5.0)])
-    ch = surface_channels(0.0, y0, (model, drive))
+    ch = eqx.filter_jit(surface_channels)(0.0, y0, (model, drive))  # (op by op: ~10 s)
     closed = string.air_weight * (1 - 1400.0 / 7840.0)
     assert float(ch["hookload"]) == pytest.approx(closed, rel=1e-12)
     # and it is an equilibrium: nothing moves in 5 s

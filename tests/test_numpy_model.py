@@ -2,6 +2,7 @@
 vector field."""
 
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -78,7 +79,7 @@ def test_numpy_surface_channels():
     nm = NumpyModel(model, drive)
     rng = np.random.default_rng(0)
     y = _random_state(rng, model, y0, True)
-    ch = surface_channels(20.0, y, (model, drive))
+    ch = eqx.filter_jit(surface_channels)(20.0, y, (model, drive))  # (op by op: ~5 s)
     tq, wb = nm.surface(20.0, flatten_state(y))
     np.testing.assert_allclose(tq, float(ch["surface_torque"]), rtol=1e-12)
     np.testing.assert_allclose(wb, float(ch["bit_speed"]), rtol=1e-12)

@@ -38,8 +38,9 @@ def _radau(vf, channels_fn, y0, args, t_end, ts):
                     method="Radau", t_eval=ts, rtol=1e-8, atol=1e-10,
                     jac=lambda t, x: np.asarray(jac(t, x)))
     assert sol.status == 0
-    return jax.vmap(lambda t, x: channels_fn(t, unravel(x), args))(
-        jnp.asarray(ts), jnp.asarray(sol.y.T))
+    # one compiled program (op by op, the vmapped channels took ~10 s)
+    return eqx.filter_jit(lambda t, x, a: jax.vmap(lambda ti, xi: channels_fn(
+        ti, unravel(xi), a))(t, x))(jnp.asarray(ts), jnp.asarray(sol.y.T), args)
 
 
 def _radau_case(kind):
