@@ -16,7 +16,9 @@ and on a hit calls the stored program (JAX then compiles it, or reads the execut
 persistent cache). Anything it cannot key safely (a function from outside the known packages,
 a lambda, an object without a stable value) makes :func:`call` run the function as usual; so do
 a failed export (a host callback in the program) and an unreadable file. Off with the compile
-cache (``JAXDRILL_CACHE=0``) or with ``JAXDRILL_EXPORTS=0``.
+cache (``JAXDRILL_CACHE=0``) or with ``JAXDRILL_EXPORTS=0``. The folder is bounded to
+``JAXDRILL_EXPORTS_MAX_BYTES`` (default 256 MiB): after each write the least recently used
+programs go (a read marks a program used).
 
 Only eager calls use it (concrete arrays, nothing to differentiate or batch): exported programs
 are not differentiated here.
@@ -44,6 +46,7 @@ _KNOWN = ("jaxdrill", "diffrax", "equinox", "jax", "jaxlib", "lineax", "optimist
           "builtins", "math", "operator")
 _PRIMITIVE = (type(None), bool, int, float, complex, str, bytes)
 _memory: dict = {}  # key -> loaded program, for repeated calls in one process
+MAX_BYTES = 256 * 1024**2  # default bound on the folder (max_bytes)
 
 
 class Uncacheable(Exception):
@@ -51,12 +54,12 @@ class Uncacheable(Exception):
 
 
 def enabled() -> bool:
-    return (cache.status()["enabled"]
+    return (cache.settings()["enabled"]
             and os.environ.get("JAXDRILL_EXPORTS", "").strip().lower() not in cache.OFF_VALUES)
 
 
 def directory() -> Path | None:
-    d = cache.status()["directory"]
+    d = cache.settings()["directory"]
     return None if d is None else Path(d) / "jaxdrill-exports"
 
 
@@ -213,9 +216,42 @@ def _load(key):
     blob, meta = d / f"{key}.bin", d / f"{key}.json"
     try:
         names = json.loads(meta.read_text())["outputs"]
-        return jax.export.deserialize(bytearray(blob.read_bytes())), names
+        program = jax.export.deserialize(bytearray(blob.read_bytes()))
     except Exception:  # missing, truncated, from an incompatible JAX: trace again, overwrite
         return None
+    try:
+        os.utime(blob)  # last use, for the folder's bound (_bound)
+    except OSError:
+        pass
+    return program, names
+
+
+def max_bytes() -> int:
+    """The bound on the stored programs' size: ``JAXDRILL_EXPORTS_MAX_BYTES``, default 256 MiB."""
+    return int(float(os.environ.get("JAXDRILL_EXPORTS_MAX_BYTES", MAX_BYTES)))
+
+
+def _bound(d: Path) -> None:
+    """Delete the least recently used programs until the folder is within :func:`max_bytes`."""
+    entries = []
+    for blob in d.glob("*.bin"):
+        try:
+            st = blob.stat()
+        except OSError:
+            continue
+        meta = blob.with_suffix(".json")
+        size = st.st_size + (meta.stat().st_size if meta.exists() else 0)
+        entries.append((st.st_mtime, size, blob, meta))
+    total, limit = sum(e[1] for e in entries), max_bytes()
+    for _, size, blob, meta in sorted(entries, key=lambda e: e[0]):
+        if total <= limit:
+            break
+        for f in (blob, meta):
+            try:
+                f.unlink()
+            except OSError:
+                pass
+        total -= size
 
 
 def _save(key, exported, names) -> None:
@@ -229,5 +265,6 @@ def _save(key, exported, names) -> None:
             tmp = d / f"{key}{suffix}.tmp{os.getpid()}"
             tmp.write_bytes(data)
             tmp.replace(d / f"{key}{suffix}")
+        _bound(d)
     except (OSError, ImportError):  # a read-only cache folder, no flatbuffers: not stored
         pass

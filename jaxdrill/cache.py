@@ -37,7 +37,7 @@ import shutil
 import sys
 from pathlib import Path
 
-__all__ = ["configure", "status", "directory", "clear", "OFF_VALUES"]
+__all__ = ["configure", "settings", "status", "directory", "clear", "OFF_VALUES"]
 
 OFF_VALUES = ("0", "off", "false", "no")
 MIN_COMPILE_S = 0.0
@@ -92,6 +92,11 @@ def configure() -> None:
         _set("jax_compilation_cache_max_size",
              int(os.environ.get("JAXDRILL_CACHE_MAX_BYTES", MAX_BYTES)))
     _state.update(enabled=True, directory=str(path), reason="set by jaxdrill at import")
+
+
+def settings() -> dict:
+    """Whether the cache is on, its folder and why, without reading the folder."""
+    return dict(_state)
 
 
 def status() -> dict:

@@ -263,8 +263,9 @@ def _default_adjoint(traced_fixed: bool, max_steps: int, y0):
         f"jaxdrill.simulate: {max_steps} steps are too many to keep every step for reverse-"
         f"mode gradients (about {max_steps * per_step / 1e9:.1f} GB); recursive checkpointing "
         "is used instead, whose gradients equinox gets wrong for some step counts (see "
-        "jaxdrill.simulate._default_adjoint). Check such a gradient against "
-        "adjoint=diffrax.ForwardMode() with jax.jacfwd, or shorten the solve.",
+        "jaxdrill.simulate._default_adjoint). If you differentiate this solve in reverse "
+        "mode, check the gradient against adjoint=diffrax.ForwardMode() with jax.jacfwd, or "
+        "shorten the solve; a solve that is not differentiated is not affected.",
         RuntimeWarning, stacklevel=3)
     return diffrax.RecursiveCheckpointAdjoint()
 

@@ -124,3 +124,23 @@ def test_plain_call_when_the_program_cannot_be_exported_or_exports_are_off(store
     out, _ = _export.call("test.f", f, box, x)
     np.testing.assert_array_equal(out["z"], [1.0, 4.0])
     assert not list(store.glob("*.bin"))
+
+
+def test_folder_is_bounded_least_recently_used_first(tmp_path, monkeypatch):
+    """Above JAXDRILL_EXPORTS_MAX_BYTES the programs used longest ago go (a read counts as a
+    use), the newest stays, and the pairs of files go together."""
+    import os
+
+    d = tmp_path / "jaxdrill-exports"
+    d.mkdir()
+    for i, key in enumerate(["old", "mid", "new"]):
+        (d / f"{key}.bin").write_bytes(b"x" * 1000)
+        (d / f"{key}.json").write_bytes(b"{}")
+        os.utime(d / f"{key}.bin", (1000.0 + i, 1000.0 + i))
+    os.utime(d / "old.bin")  # read just now: the most recent use
+    monkeypatch.setenv("JAXDRILL_EXPORTS_MAX_BYTES", "2100")
+    _export._bound(d)
+    assert sorted(p.name for p in d.iterdir()) == ["new.bin", "new.json", "old.bin", "old.json"]
+    monkeypatch.setenv("JAXDRILL_EXPORTS_MAX_BYTES", "10")
+    _export._bound(d)
+    assert list(d.iterdir()) == []
