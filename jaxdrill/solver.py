@@ -455,8 +455,8 @@ def _newton_loop(build, args, max_iterations, rtol, atol):
     model = args[0]
     r = model.contact_radius
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
-    tol_a = (jnp.stack([jnp.asarray(t[0], float) for t in tols]) if tols else jnp.zeros(0))
-    tol_r = (jnp.stack([jnp.asarray(t[1], float) for t in tols]) if tols else jnp.zeros(0))
+    tol_a = jnp.stack([jnp.asarray(t[0], float) for t in tols]) if tols else jnp.zeros(0)
+    tol_r = jnp.stack([jnp.asarray(t[1], float) for t in tols]) if tols else jnp.zeros(0)
 
     def err_of(x, dx, z, dz):
         scale = (atol + rtol * jnp.abs(x)).at[:, 1].multiply(1.0 / r)
@@ -510,11 +510,10 @@ def _newton_root_jvp(primals, tangents, *, build, max_iterations, rtol, atol):
     return (x_star, z_star, err), (dx_t, dz_t, jnp.zeros_like(err))
 
 
-def _solve(build, args, model, max_iterations, rtol, atol):
+def _solve(build, args, max_iterations, rtol, atol):
     """The new state of the equation ``build(*args)``: Newton's root (derivatives by the
     implicit-function theorem, :func:`_newton_root`), then the step's finish. Returns
     (new state, err)."""
-    del model  # args[0]
     x1, z1, err = _newton_root(args, build=build, max_iterations=max_iterations, rtol=rtol,
                                atol=atol)
     y1, s1 = build(*args).finish(x1, z1)
@@ -539,8 +538,8 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     """
     if order == 1:
         ds = sample_drive(drive, t0, t1)
-        return _solve(_system, (model, drive, control, t0, t1, y0, ds), model, max_iterations,
-                      rtol, atol)
+        return _solve(_system, (model, drive, control, t0, t1, y0, ds), max_iterations, rtol,
+                      atol)
     if order != 2:
         raise ValueError(f"SemiImplicit: order must be 1 or 2 (got {order!r})")
     h = t1 - t0
@@ -554,8 +553,8 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
         y_prev, err = carry
         ds, tau, kappa, first = x
         st = Stage(tau, GAMMA * h, kappa, prev=y_prev, prev_tau=tau1, first=first)
-        y, e = _solve(_stage_system, (model, drive, control, t0, y0, ds, st), model,
-                      max_iterations, rtol, atol)
+        y, e = _solve(_stage_system, (model, drive, control, t0, y0, ds, st), max_iterations,
+                      rtol, atol)
         return (y, jnp.maximum(err, e)), None
 
     (y1, err), _ = jax.lax.scan(stage, (y0, jnp.zeros(())), xs)
