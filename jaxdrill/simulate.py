@@ -305,6 +305,24 @@ def _n_element_channels(channels_fn, y0, args) -> int:
     return sum(1 for s in shapes.values() if len(s.shape) >= 1)
 
 
+@eqx.filter_jit
+def _channels_program(channels_fn, t, y, args):
+    return channels_fn(t, y, args)
+
+
+@dataclasses.dataclass(frozen=True)
+class _TracedOnce:
+    """The save function as a nested compiled function: diffrax traces the save function six
+    times for one solve (three traces of the step loop, saving inside each and at its end);
+    compiled, its trace is made once. Equal for equal channel functions, so diffeqsolve's own
+    cache still hits on the next call."""
+
+    channels_fn: object
+
+    def __call__(self, t, y, args):
+        return _channels_program(self.channels_fn, t, y, args)
+
+
 class _Solve(eqx.Module):
     """One ``diffeqsolve`` of the model, and the same solve in step-aligned segments."""
 
@@ -317,7 +335,7 @@ class _Solve(eqx.Module):
     meter: object = None
 
     def __call__(self, y0, t0, t1, dt, ts, max_steps, final_state=False):
-        fn = self.channels_fn
+        fn = _TracedOnce(self.channels_fn)
         if final_state:
             saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=fn),
                                           diffrax.SubSaveAt(t1=True)])
