@@ -26,6 +26,7 @@ are not differentiated here.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import functools
@@ -219,10 +220,8 @@ def _load(key):
         program = jax.export.deserialize(bytearray(blob.read_bytes()))
     except Exception:  # missing, truncated, from an incompatible JAX: trace again, overwrite
         return None
-    try:
+    with contextlib.suppress(OSError):
         os.utime(blob)  # last use, for the folder's bound (_bound)
-    except OSError:
-        pass
     return program, names
 
 
@@ -247,10 +246,8 @@ def _bound(d: Path) -> None:
         if total <= limit:
             break
         for f in (blob, meta):
-            try:
+            with contextlib.suppress(OSError):
                 f.unlink()
-            except OSError:
-                pass
         total -= size
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import warnings
 
 import diffrax
 import equinox as eqx
@@ -257,8 +258,6 @@ def _default_adjoint(traced_fixed: bool, max_steps: int, y0):
                        for x in jax.tree.leaves(y0)) + 1024
     if max_steps * per_step <= ALL_STEPS_BYTES:
         return diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
-    import warnings
-
     warnings.warn(
         f"jaxdrill.simulate: {max_steps} steps are too many to keep every step for reverse-"
         f"mode gradients (about {max_steps * per_step / 1e9:.1f} GB); recursive checkpointing "

@@ -190,15 +190,8 @@ def test_newton_matrix_is_the_dense_jacobian_of_the_step_residual(on_bottom, flu
         return x, dense, sys_.matrix(x)
 
     x, dense, (diag, lower, upper) = jacobians(model, drive, y0)
-    diag, lower, upper = np.asarray(diag), np.asarray(lower), np.asarray(upper)
     n = model.n
-    full = np.zeros((2 * n, 2 * n))
-    for i in range(n):
-        full[2 * i:2 * i + 2, 2 * i:2 * i + 2] = diag[i]
-        if i > 0:
-            full[2 * i:2 * i + 2, 2 * i - 2:2 * i] = np.diag(lower[i])
-        if i < n - 1:
-            full[2 * i:2 * i + 2, 2 * i + 2:2 * i + 4] = np.diag(upper[i])
+    full = np.asarray(_dense(diag, lower, upper))
     scale = np.max(np.abs(dense), axis=1, keepdims=True)
     np.testing.assert_allclose(full / scale, np.asarray(dense) / scale, atol=1e-12)
     if fluid:  # the drag's own diagonal is really in the matrix (far above the tolerance)
