@@ -340,6 +340,36 @@ def test_hookload_and_wob_carry_no_step_offset_with_the_default_step():
     assert (abs(late_means(5e-3, order=1) - ref) > 20.0).all()  # the offset the test guards
 
 
+def test_newton_stops_with_the_root_within_its_tolerance():
+    """Newton stops when the error left in the root, estimated from its rate of convergence,
+    is below the tolerance. Checked step by step against the same step solved to rtol 1e-12
+    (a 14-element string started from rest: break-away, sticking elements, sliding): the
+    velocities differ by less than the default tolerance (rtol 1e-6, atol 1e-8, the
+    solver's own scale with ω in units of the contact radius). Measured: at most 0.15 of it;
+    0.0001 with the old rule (stop after an update below the tolerance); a rule that trusts
+    the rate 10⁶x too much leaves 170x the tolerance, so the check can fail."""
+    from jaxdrill import solver
+
+    model, y0 = place(hebron_like(n_dp=12), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 6.0, si(27, "m_per_h"), si(60, "rpm"),
+                                           ramp=2.0)])
+    dt, r = 5e-3, model.contact_radius
+
+    def body(y, t):
+        y1, _ = solver.semi_implicit_step(model, drive, t, t + dt, y)
+        y2, e2 = solver.semi_implicit_step(model, drive, t, t + dt, y, max_iterations=60,
+                                           rtol=1e-12, atol=1e-14)
+        x1, x2 = jnp.stack([y1.v, y1.w], -1), jnp.stack([y2.v, y2.w], -1)
+        scale = (1e-8 + 1e-6 * jnp.abs(x2)).at[:, 1].multiply(1.0 / r)
+        return y1, (jnp.max(jnp.abs(x1 - x2) / scale), e2, jnp.min(jnp.abs(y1.w)))
+
+    ts = jnp.arange(1200) * dt
+    _, (err, e_tight, w_min) = jax.jit(lambda y: jax.lax.scan(body, y, ts))(y0)
+    assert float(jnp.max(e_tight)) <= 1.0  # the tight reference converged at every step
+    assert int(jnp.sum(w_min < 1e-3)) > 100  # steps with a (nearly) stuck element
+    assert float(jnp.max(err)) < 1.0, float(jnp.max(err))
+
+
 def test_failed_solve_says_why_and_throw_false_returns_the_code():
     model, y0 = place(hebron_like(), hole_depth=2600.0)
     drive = jd.drive_from_phases([jd.Phase("drill", 5.0, 0.01, 12.0, ramp=1.0)])
