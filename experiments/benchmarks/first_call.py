@@ -16,9 +16,12 @@ Dormand-Prince RK45 at 1 ms on the same right-hand side (tests/references/numpy_
 compilation), timed over ``--rk-span`` seconds and scaled to 60 s (its cost per step is
 constant). Accuracy is on record beside the speed: the largest error of surface torque and
 bit speed over the RK45 span (the spin-up and the first slips), divided by the largest value
-of the reference, jaxdrill's second-order step at ``--ref-dt``.
+of the reference, jaxdrill's second-order step at ``--ref-dt``. The ratios are given per RK45
+step and at equal accuracy: against the cheapest step tried that is at least as accurate as
+jaxdrill, or, where none is, against the most accurate one tried (a lower bound, said so).
 
-    python experiments/benchmarks/first_call.py --json experiments/benchmarks/first_call.json
+    python experiments/benchmarks/first_call.py --rk-steps 1e-3 5e-4 2.5e-4 --ref-dt 2.5e-4 \
+        --json experiments/benchmarks/first_call.json
 """
 
 from __future__ import annotations
@@ -154,6 +157,33 @@ def main(argv=None):
                                               ratio=r["wall_s"] / sec,
                                               rk45_as_accurate=r["as_accurate"])
             print(f"  {k:<11} {sec:8.2f} s   {r['wall_s'] / sec:7.1f}x faster than RK45")
+    # at equal accuracy: the cheapest RK45 step tried that is at least as accurate as jaxdrill;
+    # if none is, the most accurate one tried, which gives a lower bound of the ratio
+    good = [h for h, r in rk.items() if r["as_accurate"]]
+    h_eq = min(good, key=lambda h: rk[h]["wall_s"]) if good else min(
+        rk, key=lambda h: max(rk[h]["error"].values()))
+    bound = not good
+    r = rk[h_eq]
+    print(f"At equal accuracy (RK45 {h_eq * 1e3:g} ms, {r['wall_s']:.0f} s"
+          + (", still less accurate than jaxdrill: the ratios are lower bounds)" if bound
+             else ")") + ":")
+    for k, sec in (("cold", cold["first_s"]), ("warm_cache", again["first_s"]),
+                   ("warm", again["warm_s"])):
+        rows[f"{k}_vs_rk45_equal_accuracy"] = dict(jaxdrill_s=sec, rk45_s=r["wall_s"],
+                                                   rk45_step_s=h_eq,
+                                                   ratio=r["wall_s"] / sec,
+                                                   lower_bound=bound)
+        print(f"  {k:<11} {sec:8.2f} s   {'>= ' if bound else ''}{r['wall_s'] / sec:.1f}x")
+    # a less accurate step between the accurate one and the next larger one tried bounds the
+    # ratio from below wherever the accuracy is reached in between
+    coarser = [h for h in rk if h > h_eq and not rk[h]["as_accurate"]]
+    if not bound and coarser:
+        h_lo = min(coarser)
+        print(f"  (RK45 at {h_lo * 1e3:g} ms is less accurate, so any step as accurate costs more "
+              f"than {rk[h_lo]['wall_s']:.0f} s: cold >= "
+              f"{rk[h_lo]['wall_s'] / cold['first_s']:.1f}x)")
+        rows["cold_vs_rk45_equal_accuracy"]["lower_bound_ratio"] = (
+            rk[h_lo]["wall_s"] / cold["first_s"])
     if a.json:
         info = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
                     jax=jax.__version__, command="python " + " ".join(sys.argv))
