@@ -38,11 +38,8 @@ The rock surface s is advanced afterwards with the exact solution of ds/dt = a (
 for z_bit linear over the step (stable for any h, and exact in steady drilling: DOC = ROP/RPS
 holds at any step size); it only advances forwards (no cutting off bottom).
 
-Error control: fixed steps (chosen by the convergence study in ``experiments/``). Newton stops
-when the error left in the root is below ``rtol``/``atol``: an update below the tolerance, or
-the error estimated from the rate of convergence θ of the last two plain updates,
-θ/(1 − θ) ‖Δx‖ (Hairer and Wanner, Solving Ordinary Differential Equations II, IV.8; it
-saves 17-22 % of the iterations on the benchmark cases). Otherwise the step reports
+Error control: fixed steps (chosen by the convergence study in ``experiments/``); after the
+last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
 ``RESULTS.nonlinear_max_steps_reached`` (the solve fails with that reason, never silently).
 
 Derivatives. Newton's root x* has a custom JVP (:func:`_newton_root`): the tangent of one
@@ -72,10 +69,6 @@ from .coupling import DriveSample, Stage, prescribed_hooks, sample_drive, sample
 
 __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
 
-
-# Newton stops when the error left in the root, estimated from its rate of convergence, is
-# below this fraction of the tolerance (or when an update itself is below the tolerance)
-KAPPA_NEWTON = 1.0
 
 # strings of up to this many elements take the tangent substitution unrolled (straight-line
 # code): a loop whose carry holds many tangents is not fused into one kernel on CPU, and its
@@ -457,8 +450,7 @@ def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) 
 
 def _newton_loop(build, args, max_iterations, rtol, atol):
     """Newton's method for the equation ``build(*args)`` (no derivatives): (x*, z*, err), err
-    the error left in the root in units of the tolerance (the last update, or the estimate
-    from the rate of convergence where that is smaller: module docstring)."""
+    the last update in units of the tolerance."""
     x0, z0, _, _, update, _, tols = build(*args)
     model = args[0]
     r = model.contact_radius
@@ -473,16 +465,22 @@ def _newton_loop(build, args, max_iterations, rtol, atol):
             return e
         return jnp.maximum(e, jnp.max(jnp.abs(dz) / (tol_a * atol + tol_r * rtol * jnp.abs(z))))
 
+    # Stop rule: the last update below the tolerance, which leaves an error far below it
+    # (about 1e-4 of it on tests/test_solver.py's stick-slip case). Stopping instead on the
+    # error estimated from the rate of convergence, theta / (1 - theta) |dx| (Hairer and
+    # Wanner), saves 17-22 % of the iterations but leaves errors up to the tolerance, which a
+    # sensitive case amplifies: the bundled RIH scenario's bit velocity moved by 5e-3 of its
+    # largest value (measured 2026-12-18; benchmarks README). Not adopted.
     # Newton with the sign guard first; if that has not converged after half the budget
     # (a true root far across zero, e.g. a stalling motor), restart from x0 without the guard
     switch = max_iterations // 2
 
     def cond(c):
-        k, _, _, err, _ = c
+        k, _, _, err = c
         return (k < max_iterations) & (err > 1.0)
 
     def body(c):
-        k, x, z, err, prev = c
+        k, x, z, err = c
         restart = (k == switch) & (err > 1.0)
         x = jnp.where(restart, x0, x)
         z = jnp.where(restart, z0, z)
@@ -490,18 +488,9 @@ def _newton_loop(build, args, max_iterations, rtol, atol):
         x_new = x + dx
         flip = (x * x_new < 0) & (jnp.abs(x) > guard) & (k < switch)
         x_new = jnp.where(flip, 0.0, x_new)
-        e = err_of(x_new, x_new - x, z + dz, dz)
-        # the error left after this update, from the rate of convergence theta of the last two
-        # plain Newton updates (none guarded, no restart between): theta / (1 - theta) e
-        # (Hairer & Wanner, Solving Ordinary Differential Equations II, section IV.8)
-        flipped = jnp.any(flip)
-        theta = e / prev
-        rated = jnp.isfinite(prev) & ~restart & ~flipped & (theta < 1.0)
-        left = jnp.where(rated, theta / (1.0 - theta) * e / KAPPA_NEWTON, e)
-        prev_new = jnp.where(flipped, jnp.inf, e)
-        return k + 1, x_new, z + dz, jnp.minimum(e, left), prev_new
+        return k + 1, x_new, z + dz, err_of(x_new, x_new - x, z + dz, dz)
 
-    _, x_star, z_star, err, _ = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf, jnp.inf))
+    _, x_star, z_star, err = jax.lax.while_loop(cond, body, (0, x0, z0, jnp.inf))
     return x_star, z_star, err
 
 
@@ -550,8 +539,8 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     the implicit-function-theorem derivative −J⁻¹ ∂R/∂p of the solution, for forward and
     reverse mode alike (stage by stage: the second stage's derivative carries the first's).
 
-    Returns (y1, err): ``err`` is the largest error left in a stage's Newton root in units
-    of the tolerance (the step converged when err <= 1; inf when the state is not finite).
+    Returns (y1, err): ``err`` is the largest last Newton update in units of the tolerance
+    (the step converged when err <= 1; inf when the state is not finite).
     """
     if order == 1:
         ds = sample_drive(drive, t0, t1)

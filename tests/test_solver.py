@@ -341,13 +341,14 @@ def test_hookload_and_wob_carry_no_step_offset_with_the_default_step():
 
 
 def test_newton_stops_with_the_root_within_its_tolerance():
-    """Newton stops when the error left in the root, estimated from its rate of convergence,
-    is below the tolerance. Checked step by step against the same step solved to rtol 1e-12
-    (a 14-element string started from rest: break-away, sticking elements, sliding): the
-    velocities differ by less than the default tolerance (rtol 1e-6, atol 1e-8, the
-    solver's own scale with ω in units of the contact radius). Measured: at most 0.15 of it;
-    0.0001 with the old rule (stop after an update below the tolerance); a rule that trusts
-    the rate 10⁶x too much leaves 170x the tolerance, so the check can fail."""
+    """Newton's root is within its tolerance. Checked step by step against the same step
+    solved to rtol 1e-12 (a 14-element string started from rest: break-away, sticking
+    elements, sliding): the velocities differ by less than the default tolerance (rtol 1e-6,
+    atol 1e-8, the solver's own scale with ω in units of the contact radius). Measured: at
+    most 1.1e-4 of it with the stop rule in use (the last update below the tolerance); 0.15 of
+    it with a stop on the rate-of-convergence estimate (not adopted, jaxdrill/solver.py); a
+    rule that trusts that estimate 10⁶x too much leaves 170x the tolerance, so the check can
+    fail."""
     from jaxdrill import solver
 
     model, y0 = place(hebron_like(n_dp=12), hole_depth=2600.0)
