@@ -48,6 +48,7 @@ import jaxdrill as jd  # noqa: E402
 OUT_DT = 0.005  # [s] output grid
 T_FROM = 20.0  # [s] start of the statistics window
 RPM = 30.0 / np.pi
+CHANNELS = ("surface_torque", "bit_speed")  # what every method of the table returns
 
 
 def first_slip_peak(wb):
@@ -92,7 +93,9 @@ def jax_runs(model, y0, drive, span, dt, order, repeat=1):
 
     @jax.jit
     def f(m, d, y):
-        r = jd.simulate(m, d, span, dt=dt, y0=y, ts=ts, solver=solver)
+        # the two channels the baselines compute, as a user asks for them (saving every
+        # channel on the 5 ms grid costs 1.2 of 3.5 s at N = 249, 30 s, 2.5 ms)
+        r = jd.simulate(m, d, span, dt=dt, y0=y, ts=ts, solver=solver, channels=CHANNELS)
         return r.channels["surface_torque"], r.channels["bit_speed"]
 
     t = time.perf_counter()
