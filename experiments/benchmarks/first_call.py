@@ -163,17 +163,17 @@ def main(argv=None):
     h_eq = min(good, key=lambda h: rk[h]["wall_s"]) if good else min(
         rk, key=lambda h: max(rk[h]["error"].values()))
     bound = not good
-    r = rk[h_eq]
-    print(f"At equal accuracy (RK45 {h_eq * 1e3:g} ms, {r['wall_s']:.0f} s"
+    eq = rk[h_eq]
+    print(f"At equal accuracy (RK45 {h_eq * 1e3:g} ms, {eq['wall_s']:.0f} s"
           + (", still less accurate than jaxdrill: the ratios are lower bounds)" if bound
              else ")") + ":")
     for k, sec in (("cold", cold["first_s"]), ("warm_cache", again["first_s"]),
                    ("warm", again["warm_s"])):
-        rows[f"{k}_vs_rk45_equal_accuracy"] = dict(jaxdrill_s=sec, rk45_s=r["wall_s"],
+        rows[f"{k}_vs_rk45_equal_accuracy"] = dict(jaxdrill_s=sec, rk45_s=eq["wall_s"],
                                                    rk45_step_s=h_eq,
-                                                   ratio=r["wall_s"] / sec,
+                                                   ratio=eq["wall_s"] / sec,
                                                    lower_bound=bound)
-        print(f"  {k:<11} {sec:8.2f} s   {'>= ' if bound else ''}{r['wall_s'] / sec:.1f}x")
+        print(f"  {k:<11} {sec:8.2f} s   {'>= ' if bound else ''}{eq['wall_s'] / sec:.1f}x")
     # a less accurate step between the accurate one and the next larger one tried bounds the
     # ratio from below wherever the accuracy is reached in between
     coarser = [h for h in rk if h > h_eq and not rk[h]["as_accurate"]]
