@@ -355,13 +355,14 @@ def test_newton_stops_with_the_root_within_its_tolerance():
     drive = jd.drive_from_phases([jd.Phase("drill", 6.0, si(27, "m_per_h"), si(60, "rpm"),
                                            ramp=2.0)])
     dt, r = 5e-3, model.contact_radius
+    rtol, atol = jd.SemiImplicit().rtol, jd.SemiImplicit().atol  # the defaults under test
 
     def body(y, t):
         y1, _ = solver.semi_implicit_step(model, drive, t, t + dt, y)
         y2, e2 = solver.semi_implicit_step(model, drive, t, t + dt, y, max_iterations=60,
                                            rtol=1e-12, atol=1e-14)
         x1, x2 = jnp.stack([y1.v, y1.w], -1), jnp.stack([y2.v, y2.w], -1)
-        scale = (1e-8 + 1e-6 * jnp.abs(x2)).at[:, 1].multiply(1.0 / r)
+        scale = (atol + rtol * jnp.abs(x2)).at[:, 1].multiply(1.0 / r)
         return y1, (jnp.max(jnp.abs(x1 - x2) / scale), e2, jnp.min(jnp.abs(y1.w)))
 
     ts = jnp.arange(1200) * dt
