@@ -38,6 +38,12 @@ The rock surface s is advanced afterwards with the exact solution of ds/dt = a (
 for z_bit linear over the step (stable for any h, and exact in steady drilling: DOC = ROP/RPS
 holds at any step size); it only advances forwards (no cutting off bottom).
 
+Newton's start. Each stage starts from the velocities extrapolated linearly to its end: the
+first (and the first-order step) by the last step's secant slope, which the diffrax solver
+carries as its state (:func:`velocity_slope`; zero after a jump), the second through the first
+stage's end. The root is the same to Newton's tolerance; the start saves about a fifth of the
+iterations (N = 249, 2.5 ms: 2.93 -> 2.35 per stage; experiments/benchmarks/README.md).
+
 Error control: fixed steps (chosen by the convergence study in ``experiments/``); after the
 last Newton iteration the update must be below ``rtol``/``atol``, otherwise the step reports
 ``RESULTS.nonlinear_max_steps_reached`` (the solve fails with that reason, never silently).
@@ -211,12 +217,14 @@ block_tridiagonal_solve.defjvp(_block_tridiagonal_solve_jvp, symbolic_zeros=True
 
 
 class System(NamedTuple):
-    """The implicit equation of one step or stage: start (x0, z0), ``residual(x, z)`` ->
-    (velocity residuals (N, 2), extra residuals (k,), spring torques), the Newton ``matrix(x)``
-    of the velocities, ``newton_update(x, z)`` -> (dx, dz), ``finish(x, z)`` -> (new state, new
-    rock surface), and the extras' tolerances."""
+    """The implicit equation of one step or stage: Newton's start (x0, z0) and the velocities
+    it restarts from (``x_restart``), ``residual(x, z)`` -> (velocity residuals (N, 2), extra
+    residuals (k,), spring torques), the Newton ``matrix(x)`` of the velocities,
+    ``newton_update(x, z)`` -> (dx, dz), ``finish(x, z)`` -> (new state, new rock surface),
+    and the extras' tolerances."""
 
     x0: jnp.ndarray
+    x_restart: jnp.ndarray
     z0: jnp.ndarray
     residual: Callable
     matrix: Callable
@@ -226,7 +234,8 @@ class System(NamedTuple):
 
 
 class _Equation(NamedTuple):
-    """M (x − x_hat) = alpha F(q(x), x) in the velocities x (N, 2) and extras z (k,): the
+    """M (x − x_hat) = alpha F(q(x), x) in the velocities x (N, 2) and extras z (k,), Newton
+    started at ``x_start`` (restarted at ``x_restart``, see :func:`_newton_loop`): the
     positions ``positions(x)`` = q̂ + beta x (linear), the drive side at (block, v_block,
     w_top) and the extras' offsets, the rock surface ``surface`` (fixed, or a function
     s(u_bit, w_bit)), the lagged quantities ``lag``; ``bit_u_hat`` the bit element's q̂ (for
@@ -234,6 +243,7 @@ class _Equation(NamedTuple):
 
     x_hat: jnp.ndarray
     x_start: jnp.ndarray
+    x_restart: jnp.ndarray
     positions: Callable
     alpha: jnp.ndarray
     beta: jnp.ndarray
@@ -352,12 +362,13 @@ def _build(model, eq: _Equation) -> System:
         return y_r - y_c @ dz, z + dz - z_in
 
     tols = [e.tol for e in extras]
-    return System(eq.x_start, z0, residual, matrix, newton_update, eq.finish, tols)
+    return System(eq.x_start, eq.x_restart, z0, residual, matrix, newton_update, eq.finish, tols)
 
 
-def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
+def _system(model, drive, control, t0, t1, y0, ds: DriveSample, slope=0.0) -> System:
     """The implicit equation of one first-order step (:class:`System`, module docstring).
-    ``ds``: the drive over the step.
+    ``ds``: the drive over the step; ``slope``: the velocities' rate for Newton's start
+    (:func:`velocity_slope`; 0: start at the old velocities).
 
     x (N, 2) are the new velocities (v, ω); z (k,) the bordered extra unknowns
     (:class:`~jaxdrill.coupling.Extra`): those of the string (the mud motor's rotor speed,
@@ -394,8 +405,9 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample) -> System:
         return hooks.finish(y1, x, z[n_own:]), y1.s
 
     u_hat_bit = ys.u[-1] + 0.25 * h * ys.v[-1] - 0.5 * db
-    return _build(model, _Equation(x0, x0, mid, h, 0.25 * h, u_hat_bit, bm, v_blk1, hooks.w_top,
-                                   own + tuple(hooks.extras), ys.s, lag, finish))
+    return _build(model, _Equation(x0, x0 + h * slope, x0, mid, h, 0.25 * h, u_hat_bit, bm,
+                                   v_blk1, hooks.w_top, own + tuple(hooks.extras), ys.s, lag,
+                                   finish))
 
 
 # the two-stage SDIRK of Alexander (1977): L-stable, stiffly accurate, second order
@@ -403,13 +415,15 @@ GAMMA = 1.0 - 0.5 ** 0.5
 KAPPA = (1.0 - GAMMA) / GAMMA  # second stage's hat: y₀ + KAPPA (Y₁ − y₀)
 
 
-def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) -> System:
+def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage,
+                  slope=0.0) -> System:
     """The implicit equation of one stage of the second-order step (module docstring):
     M (x − x̂) = alpha F(t_j, q̂ + alpha x, x), positions absolute-to-the-drive by their hats
     (q̂ = q₀ + KAPPA alpha x₁ − drive travel to t_j at the second stage), the rock surface,
     the motor angle and the surface-control states advanced stage by stage by their providers
     (:func:`jaxdrill.forces.stage_surface`, :func:`jaxdrill.forces.stage_extras`,
-    :func:`jaxdrill.control.stage_hooks`). ``ds``: the drive over [t₀, t_j]."""
+    :func:`jaxdrill.control.stage_hooks`). ``ds``: the drive over [t₀, t_j]; ``slope``: the
+    velocities' rate at the step's start for Newton's first-stage start."""
     hooks = (prescribed_hooks(ds, y0) if control is None
              else control.stage_hooks(model, drive, t0, y0, ds, stage))
     ys = hooks.string
@@ -443,15 +457,20 @@ def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage) 
             return y, s
         return hooks.finish(y, x, z[n_own:]), s
 
-    return _build(model, _Equation(x_hat, x_pred, positions, alpha, alpha, u_hat[-1], b_j,
-                                   v_blk, hooks.w_top, own + tuple(hooks.extras), surface, lag,
-                                   finish))
+    # Newton's start: the velocities extrapolated linearly to the stage's end, from the step's
+    # start by the last step's slope at the first stage, through the first stage's end at the
+    # second (the root is the same; the extrapolated start saves iterations)
+    x_start = jnp.where(stage.first, x0 + stage.tau * slope,
+                        x0 + (stage.tau / stage.prev_tau) * (x_pred - x0))
+    return _build(model, _Equation(x_hat, x_start, x_pred, positions, alpha, alpha, u_hat[-1],
+                                   b_j, v_blk, hooks.w_top, own + tuple(hooks.extras), surface,
+                                   lag, finish))
 
 
 def _newton_loop(build, args, max_iterations, rtol, atol):
     """Newton's method for the equation ``build(*args)`` (no derivatives): (x*, z*, err), err
     the last update in units of the tolerance."""
-    x0, z0, _, _, update, _, tols = build(*args)
+    x0, x_restart, z0, _, _, update, _, tols = build(*args)
     model = args[0]
     r = model.contact_radius
     guard = jnp.stack([model.v_reg * jnp.ones(model.n), model.v_reg / r], axis=-1)
@@ -472,7 +491,8 @@ def _newton_loop(build, args, max_iterations, rtol, atol):
     # sensitive case amplifies: the bundled RIH scenario's bit velocity moved by 5e-3 of its
     # largest value (measured 2026-12-18; benchmarks README). Not adopted.
     # Newton with the sign guard first; if that has not converged after half the budget
-    # (a true root far across zero, e.g. a stalling motor), restart from x0 without the guard
+    # (a true root far across zero, e.g. a stalling motor), restart without the guard from the
+    # velocities before extrapolation (x_restart)
     switch = max_iterations // 2
 
     def cond(c):
@@ -482,7 +502,7 @@ def _newton_loop(build, args, max_iterations, rtol, atol):
     def body(c):
         k, x, z, err = c
         restart = (k == switch) & (err > 1.0)
-        x = jnp.where(restart, x0, x)
+        x = jnp.where(restart, x_restart, x)
         z = jnp.where(restart, z0, z)
         dx, dz = update(x, z)
         x_new = x + dx
@@ -528,10 +548,13 @@ def _solve(build, args, max_iterations, rtol, atol):
 
 
 def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, atol=1e-8,
-                       control=None, *, order=2):
+                       control=None, *, order=2, slope=None):
     """One step of the scheme described in the module docstring (``control``: surface
     control, :mod:`jaxdrill.control`; y0 is then its ``ControlledState``; ``order`` 2: the
-    two-stage SDIRK, 1: the first-order scheme).
+    two-stage SDIRK, 1: the first-order scheme). ``slope`` (N, 2): an estimate of the
+    velocities' rate at t0 (the last step's, :func:`velocity_slope`), from which Newton starts
+    at the velocities extrapolated to the (first) stage; None: zero. It changes only where
+    Newton starts, not the root.
 
     Newton iterates in a ``lax.while_loop`` (no derivative flows through the iterations); the
     root's derivative is that of one more Newton update at the root with everything but the
@@ -542,10 +565,13 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
     Returns (y1, err): ``err`` is the largest last Newton update in units of the tolerance
     (the step converged when err <= 1; inf when the state is not finite).
     """
+    if slope is None:
+        slope = jnp.zeros_like(velocities(y0, control))
+    slope = jax.lax.stop_gradient(slope)
     if order == 1:
         ds = sample_drive(drive, t0, t1)
-        return _solve(_system, (model, drive, control, t0, t1, y0, ds), max_iterations, rtol,
-                      atol)
+        return _solve(_system, (model, drive, control, t0, t1, y0, ds, slope), max_iterations,
+                      rtol, atol)
     if order != 2:
         raise ValueError(f"SemiImplicit: order must be 1 or 2 (got {order!r})")
     h = t1 - t0
@@ -559,12 +585,25 @@ def semi_implicit_step(model, drive, t0, t1, y0, max_iterations=30, rtol=1e-6, a
         y_prev, err = carry
         ds, tau, kappa, first = x
         st = Stage(tau, GAMMA * h, kappa, prev=y_prev, prev_tau=tau1, first=first)
-        y, e = _solve(_stage_system, (model, drive, control, t0, y0, ds, st), max_iterations,
-                      rtol, atol)
+        y, e = _solve(_stage_system, (model, drive, control, t0, y0, ds, st, slope),
+                      max_iterations, rtol, atol)
         return (y, jnp.maximum(err, e)), None
 
     (y1, err), _ = jax.lax.scan(stage, (y0, jnp.zeros(())), xs)
     return y1, err
+
+
+def velocities(y, control=None):
+    """The string's velocities (N, 2) = (v, ω) of a state (a ``ControlledState`` under surface
+    control)."""
+    ys = y if control is None else y.string
+    return jnp.stack([ys.v, ys.w], axis=-1)
+
+
+def velocity_slope(y0, y1, h, control=None):
+    """The secant rate of the velocities over a step of length h from y0 to y1: the next
+    step's Newton start (:func:`semi_implicit_step`), with no derivative through it."""
+    return jax.lax.stop_gradient((velocities(y1, control) - velocities(y0, control)) / h)
 
 
 # diffrax traces a solver's step three times for one solve (output structure, the checkpointed
@@ -612,19 +651,22 @@ class SemiImplicit(diffrax.AbstractSolver):
         return self.scheme_order
 
     def init(self, terms, t0, t1, y0, args):
-        return None
+        # the solver's state: the last step's velocity slope, Newton's start for the next step
+        return jnp.zeros_like(velocities(y0, _unpack(args)[2]))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        del solver_state, made_jump
         model, drive, control = _unpack(args)
+        slope = jnp.where(made_jump, 0.0, solver_state)  # no slope across a jump
         y1, err = _step_program(model, drive, t0, t1, y0, self.max_iterations, self.rtol,
-                                self.atol, control=control, order=self.scheme_order)
+                                self.atol, control=control, order=self.scheme_order,
+                                slope=slope)
         # a non-finite new state (err = inf) is its own result, not a Newton failure
         result = diffrax.RESULTS.where(
             jnp.isfinite(err), diffrax.RESULTS.where(err <= 1.0, diffrax.RESULTS.successful,
                                                      diffrax.RESULTS.nonlinear_max_steps_reached),
             diffrax.RESULTS.nonfinite)
-        return y1, None, dict(y0=y0, y1=y1), None, result
+        return (y1, None, dict(y0=y0, y1=y1), velocity_slope(y0, y1, t1 - t0, control),
+                result)
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)

@@ -29,7 +29,13 @@ RTOL = 1e-6
 # and seed-parity terms added to the force balance, zero in these cases) start at ~1e-10 and
 # grow through the unequal-blade stick-slip to 4.6e-6 in bit speed by t = 40 s (1.8e-7 at
 # 30 s)
-CASE_RTOL = {"unequal_blades": 1e-4}  # measured: bit_speed 4.6e-6, bit_velocity 1.9e-5
+# The stalled motor amplifies where Newton starts (the extrapolated start of 2026-12-18, same
+# root to its tolerance) to 1.2e-6 in element velocity; two solves at rtol 1e-9 (old and new
+# start) differ from the stored channels by 0.8e-6 and 1.5e-6 there, so 1e-6 is below this
+# case's own sensitivity
+CASE_RTOL = {"unequal_blades": 1e-4,  # measured: bit_speed 4.6e-6, bit_velocity 1.9e-5 (4.0e-5
+             # element_velocity with the extrapolated start)
+             "corral_canyon_7875in_motor_stall": 1e-5}  # measured: element_velocity 1.22e-6
 ATOL_SCALE = 1e-6  # channels that are zero to roundoff (doc without rotation, 7e-15 m)
 
 def _params():

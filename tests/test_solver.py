@@ -344,8 +344,10 @@ def test_newton_stops_with_the_root_within_its_tolerance():
     """Newton's root is within its tolerance. Checked step by step against the same step
     solved to rtol 1e-12 (a 14-element string started from rest: break-away, sticking
     elements, sliding): the velocities differ by less than the default tolerance (rtol 1e-6,
-    atol 1e-8, the solver's own scale with ω in units of the contact radius). Measured: at
-    most 1.1e-4 of it with the stop rule in use (the last update below the tolerance); 0.15 of
+    atol 1e-8, the solver's own scale with ω in units of the contact radius), also when Newton
+    starts from the extrapolated velocities as SemiImplicit starts it. Measured: at
+    most 1.1e-4 of it with the stop rule in use (the last update below the tolerance; 5.6e-5
+    from the extrapolated start); 0.15 of
     it with a stop on the rate-of-convergence estimate (not adopted, jaxdrill/solver.py); a
     rule that trusts that estimate 10⁶x too much leaves 170x the tolerance, so the check can
     fail."""
@@ -357,16 +359,21 @@ def test_newton_stops_with_the_root_within_its_tolerance():
     dt, r = 5e-3, model.contact_radius
     rtol, atol = jd.SemiImplicit().rtol, jd.SemiImplicit().atol  # the defaults under test
 
-    def body(y, t):
-        y1, _ = solver.semi_implicit_step(model, drive, t, t + dt, y)
+    def body(c, t):
+        # the default step started where SemiImplicit starts it (extrapolated by the last
+        # step's slope), the tight one from the step's own velocities
+        y, slope = c
+        y1, _ = solver.semi_implicit_step(model, drive, t, t + dt, y, slope=slope)
         y2, e2 = solver.semi_implicit_step(model, drive, t, t + dt, y, max_iterations=60,
                                            rtol=1e-12, atol=1e-14)
         x1, x2 = jnp.stack([y1.v, y1.w], -1), jnp.stack([y2.v, y2.w], -1)
         scale = (atol + rtol * jnp.abs(x2)).at[:, 1].multiply(1.0 / r)
-        return y1, (jnp.max(jnp.abs(x1 - x2) / scale), e2, jnp.min(jnp.abs(y1.w)))
+        return ((y1, solver.velocity_slope(y, y1, dt)),
+                (jnp.max(jnp.abs(x1 - x2) / scale), e2, jnp.min(jnp.abs(y1.w))))
 
     ts = jnp.arange(1200) * dt
-    _, (err, e_tight, w_min) = jax.jit(lambda y: jax.lax.scan(body, y, ts))(y0)
+    c0 = (y0, jnp.zeros((model.n, 2)))
+    _, (err, e_tight, w_min) = jax.jit(lambda c: jax.lax.scan(body, c, ts))(c0)
     assert float(jnp.max(e_tight)) <= 1.0  # the tight reference converged at every step
     assert int(jnp.sum(w_min < 1e-3)) > 100  # steps with a (nearly) stuck element
     assert float(jnp.max(err)) < 1.0, float(jnp.max(err))
