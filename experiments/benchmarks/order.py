@@ -8,7 +8,10 @@ grid after t = 20 s:
 - the mean surface torque;
 - the peak bit speed of the first slip (after the first stick): the later cycles of this case
   are irregular, so the mean peak does not settle as dt -> 0, while a solution over the first
-  seconds from a fixed start does (see :func:`first_slip_peak`).
+  seconds from a fixed start does (see :func:`first_slip_peak`);
+- the peak of the first slip above 1.5 x the surface speed (:func:`first_overshoot_peak`):
+  the same slip where the bit sticks first, the first real slip where it creeps first
+  (N = 498).
 Reference: the second-order step at ``--ref-dt`` (0.1 ms). For each method and step (or
 tolerance) the error of both against the reference and the wall time (jaxdrill: first call
 including compilation, and the best warm call). "Time at equal accuracy" is the cheapest run
@@ -16,6 +19,8 @@ of a method whose peak bit speed is within 2 % and mean torque within 0.5 % of t
 
     python experiments/benchmarks/order.py --n 20 63 --json experiments/benchmarks/order.json
     python experiments/benchmarks/order.py --n 20 --span 40 --no-baselines   # quick
+
+``--traces F.npz`` keeps every run's two channels, so a metric can be recomputed later.
 
 The baselines (scipy LSODA with a banded Jacobian, Dormand-Prince at fixed 1 ms and 0.5 ms)
 run on tests/references/numpy_model.py, which is the first-order scheme's right-hand side
@@ -71,6 +76,21 @@ def first_slip_peak(wb):
     return float(w[after[0]:end].max())
 
 
+def first_overshoot_peak(wb, surface_rpm):
+    """Peak bit speed [rpm] of the first slip that overshoots the surface speed by half: the
+    maximum of bit speed over the first interval where it exceeds 1.5 x ``surface_rpm``. The
+    same slip as :func:`first_slip_peak` where the bit sticks first (N <= 249 here); at
+    N = 498 the bit first creeps at about 1.6 rpm for tens of seconds instead of sticking, so
+    there ``first_slip_peak`` reads the creep, and this reads the first real slip."""
+    w = np.asarray(wb) * RPM
+    above = np.flatnonzero(w > 1.5 * surface_rpm)
+    if above.size == 0:
+        return float("nan")
+    below = above[0] + np.flatnonzero(w[above[0]:] <= 1.5 * surface_rpm)
+    end = below[0] if below.size else w.size
+    return float(w[above[0]:end].max())
+
+
 def stats(tq, wb):
     """(peak bit speed [rpm], mean surface torque [N m], cycles) after T_FROM."""
     t = np.arange(len(wb)) * OUT_DT
@@ -112,13 +132,16 @@ def jax_runs(model, y0, drive, span, dt, order, repeat=1):
 def row(method, setting, tq, wb, ref, first, warm):
     peak, mean, cycles = stats(tq, wb)
     first_peak = first_slip_peak(wb)
+    over_peak = first_overshoot_peak(wb, core.RPM)
     e_peak, e_mean = abs(peak / ref[0] - 1), abs(mean / ref[1] - 1)
-    e_first = abs(first_peak / ref[3] - 1)
+    e_first, e_over = abs(first_peak / ref[3] - 1), abs(over_peak / ref[4] - 1)
     return dict(method=method, setting=setting, peak_rpm=peak, mean_torque=mean, cycles=cycles,
                 first_slip_peak_rpm=first_peak, err_first_slip_peak=e_first,
+                first_overshoot_peak_rpm=over_peak, err_first_overshoot_peak=e_over,
                 err_peak=e_peak, err_mean_torque=e_mean, first_s=first, warm_s=warm,
                 within=bool(e_peak <= 0.02 and e_mean <= 0.005),
-                within_first=bool(e_first <= 0.02 and e_mean <= 0.005))
+                within_first=bool(e_first <= 0.02 and e_mean <= 0.005),
+                within_overshoot=bool(e_over <= 0.02 and e_mean <= 0.005))
 
 
 def main(argv=None):
@@ -134,26 +157,34 @@ def main(argv=None):
                     help="surface speed [rpm] (default: core.py's 50 rpm)")
     ap.add_argument("--no-baselines", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--traces", default=None,
+                    help="save every run's surface torque and bit speed to this .npz")
     a = ap.parse_args(argv)
     core.SAVE_EVERY = OUT_DT  # the baselines' output grid
     if a.rpm is not None:
         core.RPM = a.rpm
-    rows = []
+    rows, traces = [], {}
     for n_target in a.n:
         model, y0, drive = core.build(n_target)
         n = model.n
         tq, wb, first, _ = jax_runs(model, y0, drive, a.span, a.ref_dt, 2, repeat=0)
-        ref = stats(tq, wb) + (first_slip_peak(wb),)
+        ref = stats(tq, wb) + (first_slip_peak(wb), first_overshoot_peak(wb, core.RPM))
+        traces[f"N{n} reference"] = np.stack([tq, wb])
         print(f"N={n}: reference (order 2, dt {a.ref_dt:g}): peak {ref[0]:.2f} rpm over "
-              f"{ref[2]} cycles, first slip {ref[3]:.2f} rpm, mean torque {ref[1]:.1f} N m "
-              f"({first:.1f} s)", flush=True)
+              f"{ref[2]} cycles, first slip {ref[3]:.2f} rpm, first overshoot {ref[4]:.2f} rpm, "
+              f"mean torque {ref[1]:.1f} N m ({first:.1f} s)", flush=True)
         here = []
+
+        def add(method, setting, tq, wb, first, warm):
+            here.append(row(method, setting, tq, wb, ref, first, warm))
+            traces[f"N{n} {method} {setting}"] = np.stack([tq, wb])
+            return here[-1]
+
         for order in (1, 2):
             for dt in a.dts:
                 tq, wb, first, warm = jax_runs(model, y0, drive, a.span, dt, order)
-                r = row(f"jaxdrill order {order}", f"dt {dt:g}", tq, wb, ref, first, warm)
-                here.append(r)
-                print(_fmt(r), flush=True)
+                print(_fmt(add(f"jaxdrill order {order}", f"dt {dt:g}", tq, wb, first, warm)),
+                      flush=True)
         if not a.no_baselines:
             for rtol in a.rtols:
                 t = time.perf_counter()
@@ -162,16 +193,15 @@ def main(argv=None):
                 except RuntimeError as err:
                     print(f"LSODA rtol {rtol:g}: {err}")
                     continue
-                here.append(row("LSODA (banded)", f"rtol {rtol:g}", tq, wb, ref, wall, wall))
-                print(_fmt(here[-1]), f"({time.perf_counter() - t:.0f} s)", flush=True)
+                print(_fmt(add("LSODA (banded)", f"rtol {rtol:g}", tq, wb, wall, wall)),
+                      f"({time.perf_counter() - t:.0f} s)", flush=True)
             for h in a.rk_steps:
                 try:
                     tq, wb, wall = core.rk45_fixed(model, y0, drive, a.span, h=h)
                 except RuntimeError as err:
                     print(f"RK45 h {h:g}: {err}")
                     continue
-                here.append(row("RK45 fixed", f"h {h:g}", tq, wb, ref, wall, wall))
-                print(_fmt(here[-1]), flush=True)
+                print(_fmt(add("RK45 fixed", f"h {h:g}", tq, wb, wall, wall)), flush=True)
         for r in here:
             r.update(n_elements=n, ref_peak_rpm=ref[0], ref_mean_torque=ref[1])
         rows += here
@@ -181,6 +211,8 @@ def main(argv=None):
                     cpus=os.cpu_count(), span_s=a.span, ref_dt=a.ref_dt, out_dt=OUT_DT,
                     t_from=T_FROM, command="python " + " ".join(sys.argv))
         Path(a.json).write_text(json.dumps(dict(info=info, rows=rows), indent=1))
+    if a.traces:
+        np.savez_compressed(a.traces, **traces)
     return rows
 
 
@@ -188,13 +220,16 @@ def _fmt(r):
     ok = "ok" if r["within"] else "  "
     return (f"  {ok} {r['method']:<18} {r['setting']:<11} peak {r['peak_rpm']:7.2f} rpm "
             f"({100 * r['err_peak']:5.2f} %), first slip {r['first_slip_peak_rpm']:7.2f} rpm "
-            f"({100 * r['err_first_slip_peak']:5.2f} %), mean torque err "
+            f"({100 * r['err_first_slip_peak']:5.2f} %), first overshoot "
+            f"{r['first_overshoot_peak_rpm']:7.2f} rpm ({100 * r['err_first_overshoot_peak']:5.2f}"
+            f" %), mean torque err "
             f"{100 * r['err_mean_torque']:6.3f} %,"
             f" first {r['first_s']:6.2f} s, warm {r['warm_s']:7.3f} s")
 
 
 def _summary(rows, n):
-    for key, what in (("within", "mean peak"), ("within_first", "first-slip peak")):
+    for key, what in (("within", "mean peak"), ("within_first", "first-slip peak"),
+                      ("within_overshoot", "first-overshoot peak")):
         print(f"N={n}: cheapest run within 2 % ({what}) and 0.5 % mean torque:")
         for method in dict.fromkeys(r["method"] for r in rows):
             ok = [r for r in rows if r["method"] == method and r[key]]
