@@ -283,8 +283,12 @@ def _build(model, eq: _Equation) -> System:
         q = positions(x)
         f = forces.net_forces(model, q, (x[:, 0], x[:, 1]), top(z), surface(q, x), eq.lag)
         v, w = x[:, 0], x[:, 1]
+        # stacked as rows, then transposed: stacked as columns, XLA:CPU fuses the whole force
+        # balance into one loop over the (N, 2) output that computes the shared terms (the
+        # friction law's square root and exponential) per output entry, unvectorised: 2.3x
+        # slower at N = 498 (32 vs 14 us)
         res = jnp.stack([m * (v - x_hat[:, 0]) - alpha * f.axial,
-                         jz * (w - x_hat[:, 1]) - alpha * f.torsional], axis=-1)
+                         jz * (w - x_hat[:, 1]) - alpha * f.torsional]).T
         if not n_ext:
             return res, jnp.zeros(0), f.torque
         rz = jnp.stack([e.residual(z[i], f.torque[e.spring]) for i, e in enumerate(extras)])

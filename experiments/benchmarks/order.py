@@ -9,9 +9,8 @@ grid after t = 20 s:
 - the peak bit speed of the first slip (after the first stick): the later cycles of this case
   are irregular, so the mean peak does not settle as dt -> 0, while a solution over the first
   seconds from a fixed start does (see :func:`first_slip_peak`);
-- the peak of the first slip above 1.5 x the surface speed (:func:`first_overshoot_peak`):
-  the same slip where the bit sticks first, the first real slip where it creeps first
-  (N = 498).
+- the peak of the first slip above 1.5 x the surface speed (:func:`first_overshoot_peak`),
+  for N = 498, where the bit first creeps instead of sticking.
 Reference: the second-order step at ``--ref-dt`` (0.1 ms). For each method and step (or
 tolerance) the error of both against the reference and the wall time (jaxdrill: first call
 including compilation, and the best warm call). "Time at equal accuracy" is the cheapest run
@@ -78,10 +77,12 @@ def first_slip_peak(wb):
 
 def first_overshoot_peak(wb, surface_rpm):
     """Peak bit speed [rpm] of the first slip that overshoots the surface speed by half: the
-    maximum of bit speed over the first interval where it exceeds 1.5 x ``surface_rpm``. The
-    same slip as :func:`first_slip_peak` where the bit sticks first (N <= 249 here); at
-    N = 498 the bit first creeps at about 1.6 rpm for tens of seconds instead of sticking, so
-    there ``first_slip_peak`` reads the creep, and this reads the first real slip."""
+    maximum of bit speed over the first interval where it exceeds 1.5 x ``surface_rpm``,
+    whether the bit stuck before it or not. Like :func:`first_slip_peak` a solution over the
+    first seconds from a fixed start. At N = 498 the bit first creeps at about 1.6 rpm for
+    tens of seconds instead of sticking, so there ``first_slip_peak`` reads the creep and this
+    reads the first real slip. (The two read the same slip at N = 20 and 124; at N = 63 and
+    249 the break-away at start-up already overshoots, 85 and 108 rpm in the references.)"""
     w = np.asarray(wb) * RPM
     above = np.flatnonzero(w > 1.5 * surface_rpm)
     if above.size == 0:
