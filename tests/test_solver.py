@@ -340,6 +340,37 @@ def test_hookload_and_wob_carry_no_step_offset_with_the_default_step():
     assert (abs(late_means(5e-3, order=1) - ref) > 20.0).all()  # the offset the test guards
 
 
+def test_semi_implicit_carries_the_last_steps_velocity_slope_as_its_state():
+    """SemiImplicit's solver state is Newton's start for the next step: zero at the start, the
+    secant (v1 − v0) / h of each step after it, and not used across a jump; the step it
+    returns is the plain step's (the start moves only where Newton begins)."""
+    from jaxdrill import solver
+
+    model, y0 = place(hebron_like(n_dp=4), hole_depth=2600.0)
+    drive = jd.drive_from_phases([jd.Phase("drill", 2.0, si(27, "m_per_h"), si(60, "rpm"),
+                                           ramp=0.5)])
+    sol, h, args = jd.SemiImplicit(), 5e-3, (model, drive, None)
+    state = sol.init(None, 0.0, h, y0, args)
+    assert state.shape == (model.n, 2) and not np.any(np.asarray(state))
+    y, t = y0, 0.0
+    for _ in range(3):
+        y1, _, _, state1, result = sol.step(None, t, t + h, y, args, state, False)
+        assert result == diffrax.RESULTS.successful
+        want = np.stack([y1.v - y.v, y1.w - y.w], -1) / h
+        np.testing.assert_allclose(np.asarray(state1), want, rtol=1e-12, atol=1e-12)
+        plain, _ = solver._step_program(model, drive, t, t + h, y, sol.max_iterations, sol.rtol,
+                                        sol.atol, control=None, order=2,
+                                        slope=jnp.zeros((model.n, 2)))
+        for a, b in ((y1.v, plain.v), (y1.w, plain.w)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-10)
+        y, t, state = y1, t + h, state1
+    assert np.any(np.asarray(state))  # the string is moving: a non-zero slope to carry
+    # across a jump the slope is dropped: the step is the one started from zero slope
+    jump, *_ = sol.step(None, t, t + h, y, args, 1e6 * state, True)
+    zero, *_ = sol.step(None, t, t + h, y, args, jnp.zeros_like(state), False)
+    np.testing.assert_array_equal(np.asarray(jump.w), np.asarray(zero.w))
+
+
 def test_newton_stops_with_the_root_within_its_tolerance():
     """Newton's root is within its tolerance. Checked step by step against the same step
     solved to rtol 1e-12 (a 14-element string started from rest: break-away, sticking
