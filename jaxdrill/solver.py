@@ -395,7 +395,7 @@ def _system(model, drive, control, t0, t1, y0, ds: DriveSample, slope=0.0) -> Sy
         return u, phi
 
     # lagged quantities (gravity, normal force, friction coefficients) at the predicted midpoint
-    x0 = jnp.stack([ys.v, ys.w], axis=-1)
+    x0 = velocities(ys)
     u_p, _ = mid(x0)
     lag = forces.lagged(model, bm, u_p, ys.s, ys.v[-1], ys.w[-1], flow=ds.flow1)
 
@@ -436,9 +436,9 @@ def _stage_system(model, drive, control, t0, y0, ds: DriveSample, stage: Stage,
     b0, b_j, _, v_blk = hooks.block
     db, da = b_j - b0, ds.a1 - ds.a0
     alpha = stage.alpha
-    x0 = jnp.stack([ys.v, ys.w], axis=-1)
+    x0 = velocities(ys)
     # (first stage: prev is y₀ and kappa 0, so the hats are y₀'s and the prediction x₀)
-    x_pred = jnp.stack([prev.v, prev.w], axis=-1)
+    x_pred = velocities(prev)
     x_hat = x0 + stage.kappa * (x_pred - x0)
     u_hat = ys.u + stage.kappa * alpha * prev.v - db
     phi_hat = ys.phi + stage.kappa * alpha * prev.w - da
