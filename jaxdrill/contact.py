@@ -32,8 +32,8 @@ from .friction import contact_friction
 
 __all__ = ["soft_string_normal_force", "soft_string_force_vector", "contact_norm",
            "NORMAL_FORCE_FLOOR", "Geometry", "geometry", "table_tangent", "in_casing",
-           "mean_tension", "normal_force_at", "weight_normal_force_at", "contact_forces",
-           "contact_forces_at", "contact_law"]
+           "mean_tension", "normal_force_at", "normal_force_and_cos_inc",
+           "weight_normal_force_at", "contact_forces", "contact_forces_at", "contact_law"]
 
 # [N] regularisation of |.|: keeps the gradient finite where the force vanishes (a vertical,
 # straight element); far below any load of interest (steady T&D stays exact to 1e-9 N m in a
@@ -41,25 +41,27 @@ __all__ = ["soft_string_normal_force", "soft_string_force_vector", "contact_norm
 NORMAL_FORCE_FLOOR = 1e-12
 
 
-def soft_string_force_vector(tension, dtangent, weight_perp):
-    """The wall reaction vector T (t_bottom − t_top) + W_⊥ [N], shape (..., 3)."""
-    return jnp.asarray(tension)[..., None] * dtangent + weight_perp
+def soft_string_force_vector(tension, dtangent, weight_perp, axis=-1):
+    """The wall reaction vector T (t_bottom − t_top) + W_⊥ [N], its three components along
+    ``axis`` of ``dtangent`` and ``weight_perp`` (the last by default)."""
+    return jnp.expand_dims(jnp.asarray(tension), axis) * dtangent + weight_perp
 
 
-def contact_norm(f):
-    """|f| over the last axis, rounded at zero by :data:`NORMAL_FORCE_FLOOR` [N]."""
-    return jnp.sqrt(jnp.sum(f * f, axis=-1) + NORMAL_FORCE_FLOOR**2)
+def contact_norm(f, axis=-1):
+    """|f| over ``axis`` (the last by default), rounded at zero by :data:`NORMAL_FORCE_FLOOR`
+    [N]."""
+    return jnp.sqrt(jnp.sum(f * f, axis=axis) + NORMAL_FORCE_FLOOR**2)
 
 
-def soft_string_normal_force(tension, dtangent, weight_perp):
+def soft_string_normal_force(tension, dtangent, weight_perp, axis=-1):
     """Wall contact force [N] of one element (or of many, broadcasting over leading axes).
 
     Args:
         tension: mean axial force T [N] (tension positive), shape (...).
-        dtangent: t_bottom − t_top, shape (..., 3).
+        dtangent: t_bottom − t_top, shape (..., 3) (the components along ``axis``).
         weight_perp: buoyed weight across the axis W (ĝ − (ĝ·t) t) [N], shape (..., 3).
     """
-    return contact_norm(soft_string_force_vector(tension, dtangent, weight_perp))
+    return contact_norm(soft_string_force_vector(tension, dtangent, weight_perp, axis), axis)
 
 
 def in_casing(md, shoe_md):
@@ -88,20 +90,37 @@ def geometry(model, block, u) -> Geometry:
 def table_tangent(table, md0, step, md):
     """Unit tangent at measured depth(s) ``md`` from a uniform table of tangents (first row at
     ``md0``, spacing ``step``), linearly interpolated and renormalised."""
+    return jnp.stack(_table_tangent_rows(table, md0, step, md), axis=-1)
+
+
+def _table_tangent_rows(table, md0, step, md):
+    """:func:`table_tangent` as its three components (north, east, down), each shaped as
+    ``md``: elementwise algebra on them runs on contiguous rows, which XLA:CPU vectorises (on
+    the (N, 3) layout the dynamic normal force took ~1.3x as long at N = 498)."""
     x = (md - md0) / step
     g = table.shape[0]
     k = jnp.clip(jnp.floor(jax.lax.stop_gradient(x)), 0, g - 2).astype(jnp.int32)
-    f = jnp.clip(x - k, 0.0, 1.0)[..., None]
-    t0 = table[k]
-    t = t0 + f * (table[k + 1] - t0)
-    return t * jax.lax.rsqrt(jnp.sum(t * t, axis=-1, keepdims=True))
+    f = jnp.clip(x - k, 0.0, 1.0)
+    t0, t1 = table[k], table[k + 1]
+    t = [t0[..., j] + f * (t1[..., j] - t0[..., j]) for j in range(3)]
+    inv = jax.lax.rsqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    return [tj * inv for tj in t]
 
 
 def _contact_vectors(table, md0, step, half, md):
     """(Δt = t_bottom − t_top, g_⊥ = ĝ − (ĝ·t) t at the centre, cos of the inclination) per
     element ((N, 3), (N, 3), (N,)), from one table lookup."""
-    t_top, t_bot, t_mid = table_tangent(table, md0, step, jnp.stack([md - half, md + half, md]))
-    return t_bot - t_top, jnp.array([0.0, 0.0, 1.0]) - t_mid[:, 2:3] * t_mid, t_mid[:, 2]
+    d, g, cos_inc = _contact_rows(table, md0, step, half, md)
+    return d.T, g.T, cos_inc
+
+
+def _contact_rows(table, md0, step, half, md):
+    """:func:`_contact_vectors` with the components as rows ((3, N), (3, N), (N,)), from one
+    lookup of the top, bottom and centre tangents."""
+    n, e, z = _table_tangent_rows(table, md0, step, jnp.stack([md - half, md + half, md]))
+    d = jnp.stack([n[1] - n[0], e[1] - e[0], z[1] - z[0]])
+    g = jnp.stack([-z[2] * n[2], -z[2] * e[2], 1.0 - z[2] * z[2]])
+    return d, g, z[2]
 
 
 def mean_tension(tension_el, wob_el):
@@ -119,6 +138,12 @@ def normal_force_at(model, block, u, tension_el, wob_el):
     and weight only, so its tangent is a F_n' = a T̄' + b w' + c md' with a, b, c per element,
     formed once in the forward pass; a forward-mode Jacobian then costs a few products per
     tangent instead of the 3-vector algebra of the contact geometry."""
+    return normal_force_and_cos_inc(model, block, u, tension_el, wob_el)[0]
+
+
+def normal_force_and_cos_inc(model, block, u, tension_el, wob_el):
+    """(:func:`normal_force_at`, the cosine of each element's inclination at its centre) from
+    one table lookup (the dynamic model's gravity takes the second)."""
     md = model.element_md(block, u)
     tbar = mean_tension(tension_el, wob_el)
     return _normal_force_core(model.geo_tangent, model.geo_md0, model.geo_step,
@@ -137,12 +162,14 @@ def weight_normal_force_at(model, block, u):
 
 
 def _normal_force_plain(table, md0, step, half, weight, md, tbar):
-    d, g, _ = _contact_vectors(table, md0, step, half, md)
-    return soft_string_normal_force(tbar, d, weight[:, None] * g)
+    d, g, cos_inc = _contact_rows(table, md0, step, half, md)
+    return soft_string_normal_force(tbar, d, weight * g, axis=0), cos_inc
 
 
 @jax.custom_jvp
 def _normal_force_core(table, md0, step, half, weight, md, tbar):
+    """(F_n, cos I) per element: the normal force and, from the same lookup, the cosine of the
+    inclination at the centre (gravity's)."""
     return _normal_force_plain(table, md0, step, half, weight, md, tbar)
 
 
@@ -153,19 +180,21 @@ def _normal_force_core_jvp(primals, tangents):
                        for p, t in zip(primals, tangents))
         return jax.jvp(_normal_force_plain, primals, filled)
     d_weight, d_md, d_tbar = tangents[4:]
-    (d, g), (dd, dg) = jax.jvp(lambda m: _contact_vectors(table, md0, step, half, m)[:2], (md,),
-                               (jnp.ones_like(md),))  # element i's vectors depend on md_i only
-    f = soft_string_force_vector(tbar, d, weight[:, None] * g)
-    fn = contact_norm(f)
+    (d, g, cos_inc), (dd, dg, dcos) = jax.jvp(
+        lambda m: _contact_rows(table, md0, step, half, m), (md,),
+        (jnp.ones_like(md),))  # element i's vectors depend on md_i only
+    f = soft_string_force_vector(tbar, d, weight * g, axis=0)
+    fn = contact_norm(f, axis=0)
     out = jnp.zeros_like(fn)
     if not isinstance(d_tbar, SymbolicZero):
-        out = out + jnp.sum(f * d, axis=-1) / fn * d_tbar
+        out = out + jnp.sum(f * d, axis=0) / fn * d_tbar
     if not isinstance(d_weight, SymbolicZero):
-        out = out + jnp.sum(f * g, axis=-1) / fn * d_weight
+        out = out + jnp.sum(f * g, axis=0) / fn * d_weight
     if not isinstance(d_md, SymbolicZero):
-        df = tbar[:, None] * dd + weight[:, None] * dg
-        out = out + jnp.sum(f * df, axis=-1) / fn * d_md
-    return fn, out
+        df = tbar * dd + weight * dg
+        out = out + jnp.sum(f * df, axis=0) / fn * d_md
+        return (fn, cos_inc), (out, dcos * d_md)
+    return (fn, cos_inc), (out, jnp.zeros_like(cos_inc))
 
 
 _normal_force_core.defjvp(_normal_force_core_jvp, symbolic_zeros=True)

@@ -42,7 +42,7 @@ from .contact import (
     contact_forces,
     contact_forces_at,
     geometry,
-    normal_force_at,
+    normal_force_and_cos_inc,
     weight_normal_force_at,
 )
 from .model import State
@@ -96,14 +96,12 @@ def lagged(model, block, u, s, v_bit, w_bit, flow=0.0) -> Lagged:
     geo = geometry(model, block, jax.lax.stop_gradient(u))
     if model.normal_force_law == "weight_only":
         fn = weight_normal_force_at(model, block, u)
+        cos_inc = model.tangent(model.element_md(block, u))[:, 2]
     else:
         t_el, _ = elastic_loads(model, u, jnp.zeros_like(u))
         _, _, d, k_wob = bitlaw.bit_forces(model, s, model.bit_depth(block, u), v_bit, w_bit)
-        fn = normal_force_at(model, block, u, t_el, k_wob * d)
-    if model.axial_gravity:
-        gravity = model.weight * model.tangent(model.element_md(block, u))[:, 2]
-    else:
-        gravity = jnp.zeros(model.n)
+        fn, cos_inc = normal_force_and_cos_inc(model, block, u, t_el, k_wob * d)
+    gravity = model.weight * cos_inc if model.axial_gravity else jnp.zeros(model.n)
     if model.fluid is None:
         return Lagged(geo, gravity, fn)
     hole = model.hole_at(model.element_md(block, jax.lax.stop_gradient(u)))
