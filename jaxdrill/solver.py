@@ -162,35 +162,44 @@ def block_tridiagonal_solve(diag, lower, upper, rhs):
     return _thomas(diag, lower, upper, rhs)
 
 
-def _inv2(a):
-    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    adj = jnp.stack([jnp.stack([a[..., 1, 1], -a[..., 0, 1]], -1),
-                     jnp.stack([-a[..., 1, 0], a[..., 0, 0]], -1)], -2)
-    return adj / det[..., None, None]
+# rows per iteration of the primal block-Thomas sweeps: two halve the loop's per-row overhead
+# (N = 498: 15.3 -> 11.2 us a solve, in a throwaway timing; 3 and 4 were no faster)
+THOMAS_UNROLL = 2
 
 
 def _thomas(diag, lower, upper, rhs):
     """The primal solve: factorisation and forward substitution in one sweep, then back
-    substitution."""
+    substitution. Written on scalar rows (each 2x2 entry its own (N,) array and carry): the
+    loop body is then a few scalar operations per row."""
+    (d00, d01), (d10, d11) = (diag[:, 0, 0], diag[:, 0, 1]), (diag[:, 1, 0], diag[:, 1, 1])
 
     def fwd(carry, row):
-        cp_prev, dp_prev = carry
-        d, lo, up, b = row
-        s_inv = _inv2(d - lo[:, None] * cp_prev)
-        cp = s_inv * up[None, :]  # S⁻¹ diag(up)
-        dp = s_inv @ (b - (lo if b.ndim == 1 else lo[:, None]) * dp_prev)
-        return (cp, dp), (cp, dp)
+        c00, c01, c10, c11, p0, p1 = carry  # C_{i-1} = S⁻¹ diag(up), y_{i-1}
+        a00, a01, a10, a11, l0, l1, u0, u1, b0, b1 = row
+        s00, s01 = a00 - l0 * c00, a01 - l0 * c01  # S_i = D_i − diag(lo_i) C_{i−1}
+        s10, s11 = a10 - l1 * c10, a11 - l1 * c11
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        r0, r1 = b0 - l0 * p0, b1 - l1 * p1
+        out = (i00 * u0, i01 * u1, i10 * u0, i11 * u1, i00 * r0 + i01 * r1, i10 * r0 + i11 * r1)
+        return out, out
 
-    _, (cps, dps) = jax.lax.scan(fwd, (jnp.zeros((2, 2)), jnp.zeros(rhs.shape[1:])),
-                                 (diag, lower, upper, rhs))
+    zb = jnp.zeros(rhs.shape[2:], rhs.dtype)
+    z = jnp.zeros((), diag.dtype)
+    rows = (d00, d01, d10, d11, lower[:, 0], lower[:, 1], upper[:, 0], upper[:, 1],
+            rhs[:, 0], rhs[:, 1])
+    _, (c00, c01, c10, c11, p0, p1) = jax.lax.scan(fwd, (z, z, z, z, zb, zb), rows,
+                                                   unroll=THOMAS_UNROLL)
 
     def bwd(x_next, row):
-        cp, dp = row
-        x = dp - cp @ x_next
+        x0, x1 = x_next
+        e00, e01, e10, e11, q0, q1 = row
+        x = (q0 - e00 * x0 - e01 * x1, q1 - e10 * x0 - e11 * x1)
         return x, x
 
-    _, xs = jax.lax.scan(bwd, jnp.zeros(rhs.shape[1:]), (cps, dps), reverse=True)
-    return xs
+    _, (x0, x1) = jax.lax.scan(bwd, (zb, zb), (c00, c01, c10, c11, p0, p1), reverse=True,
+                               unroll=THOMAS_UNROLL)
+    return jnp.stack([x0, x1], axis=1)
 
 
 def _block_tridiagonal_solve_jvp(primals, tangents):
