@@ -90,13 +90,15 @@ def test_forward_and_reverse_derivatives_match_the_dense_solve(n):
 
 
 def test_normal_force_derivative_matches_the_plain_formula():
-    """The normal force with its hand-formed tangent (jaxdrill.contact.normal_force_at) equals
-    the plain soft-string law on geometry(...) in value and in derivative, in the depth, the
-    tensions, the WOB and the pipe weight, and in the geometry table (the fallback path)."""
+    """The normal force with its hand-formed tangent (jaxdrill.contact.normal_force_and_cos_inc)
+    equals the plain soft-string law on geometry(...) in value and in derivative, in the depth,
+    the tensions, the WOB and the pipe weight, and in the geometry table (the fallback path);
+    so does the cosine of the inclination it returns for gravity, against the model's tangent
+    at the element centres."""
     from jaxdrill.contact import (
         geometry,
         mean_tension,
-        normal_force_at,
+        normal_force_and_cos_inc,
         soft_string_normal_force,
     )
     from jaxdrill.examples import hebron_like
@@ -111,17 +113,20 @@ def test_normal_force_derivative_matches_the_plain_formula():
 
     def ours(u, ten, wob, weight, table):
         m = eqx.tree_at(lambda mm: (mm.weight, mm.geo_tangent), model, (weight, table))
-        return normal_force_at(m, block, u, ten, wob)
+        return normal_force_and_cos_inc(m, block, u, ten, wob)
 
     def plain(u, ten, wob, weight, table):
         m = eqx.tree_at(lambda mm: (mm.weight, mm.geo_tangent), model, (weight, table))
         geo = geometry(m, block, u)
-        return soft_string_normal_force(mean_tension(ten, wob), geo.dtangent,
-                                        m.weight[:, None] * geo.glat)
+        return (soft_string_normal_force(mean_tension(ten, wob), geo.dtangent,
+                                         m.weight[:, None] * geo.glat),
+                m.tangent(m.element_md(block, u))[:, 2])
 
     ours, plain = jax.jit(ours), jax.jit(plain)  # op by op took 10 s
     args = (u, ten, wob, model.weight, model.geo_tangent)
-    np.testing.assert_allclose(ours(*args), plain(*args), rtol=1e-12)
+    for a, b in zip(ours(*args), plain(*args)):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+    assert float(jnp.max(jnp.abs(jnp.diff(plain(*args)[1])))) > 1e-3  # a curved well
     for argnums in [(0, 1, 2, 3), (0, 1, 2, 3, 4)]:
         dirs = tuple(jnp.asarray(rng.normal(size=np.shape(args[i]))) * (
             1.0 if i in (0, 4) else 1e4) for i in argnums)
@@ -132,20 +137,24 @@ def test_normal_force_derivative_matches_the_plain_formula():
 
         _, t_ours = jax.jvp(restrict(ours), tuple(args[i] for i in argnums), dirs)
         _, t_ref = jax.jvp(restrict(plain), tuple(args[i] for i in argnums), dirs)
-        np.testing.assert_allclose(t_ours, t_ref, rtol=1e-9, atol=1e-6)
-    g = jax.grad(lambda u: jnp.sum(ours(u, *args[1:])))(u)
-    g_ref = jax.grad(lambda u: jnp.sum(plain(u, *args[1:])))(u)
+        np.testing.assert_allclose(t_ours[0], t_ref[0], rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(t_ours[1], t_ref[1], rtol=1e-9, atol=1e-15)
+        assert float(jnp.max(jnp.abs(t_ref[1]))) > 1e-6  # the depth moves cos I
+    def scalar(f):  # both outputs, cos I weighted like a weight in N
+        return lambda u: jnp.sum(f(u, *args[1:])[0]) + 1e5 * jnp.sum(f(u, *args[1:])[1])
+
+    g, g_ref = jax.grad(scalar(ours))(u), jax.grad(scalar(plain))(u)
     np.testing.assert_allclose(g, g_ref, rtol=1e-9, atol=1e-9)
     # and a central difference in the depth (the geometry really varies with it)
     md = np.asarray(model.element_md(block, u))
     i = int(np.argmin(np.abs(md - 800.0)))  # in the build section (kick-off 500 m)
     assert 600.0 < md[i] < 1000.0
     e = jnp.zeros(n).at[i].set(1e-3)
-    fd = (ours(u + e, *args[1:]) - ours(u - e, *args[1:])) / 2e-3
-    _, t = jax.jvp(lambda u: ours(u, *args[1:]), (u,), (e / 1e-3,))
+    fd = (ours(u + e, *args[1:])[0] - ours(u - e, *args[1:])[0]) / 2e-3
+    _, (t, _) = jax.jvp(lambda u: ours(u, *args[1:]), (u,), (e / 1e-3,))
     np.testing.assert_allclose(t, fd, rtol=1e-5, atol=1e-6)
     # u enters only through the depth here (tensions held): the depth term is really tested
-    assert abs(float(t[i])) > 1e-4 * float(ours(*args)[i])
+    assert abs(float(t[i])) > 1e-4 * float(ours(*args)[0][i])
 
 
 @pytest.mark.parametrize("on_bottom, fluid", [
