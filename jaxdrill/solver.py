@@ -82,21 +82,27 @@ __all__ = ["SemiImplicit", "block_tridiagonal_solve", "semi_implicit_step"]
 UNROLL_TANGENT_MAX_N = 64
 
 
+def _factor_row(c_prev, d, lo, up):
+    """One row of the block LU on scalars: S_i = D_i − diag(lo_i) C_{i−1}, and (S_i⁻¹,
+    C_i = S_i⁻¹ diag(up_i)), each 2x2 as four row-major entries; ``d`` the four entries of D_i,
+    ``lo``/``up`` the two of each off-diagonal block."""
+    c00, c01, c10, c11 = c_prev
+    (a00, a01, a10, a11), (l0, l1), (u0, u1) = d, lo, up
+    s00, s01 = a00 - l0 * c00, a01 - l0 * c01
+    s10, s11 = a10 - l1 * c10, a11 - l1 * c11
+    det = s00 * s11 - s01 * s10
+    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    return (i00, i01, i10, i11), (i00 * u0, i01 * u1, i10 * u0, i11 * u1)
+
+
 def _factor(diag, lower, upper):
     """Block LU of the block-tridiagonal matrix: S_i⁻¹ (N, 4) and C_i = S_i⁻¹ U_i (N, 4), with
     S_i = D_i − L_i C_{i−1} (row-major 2x2 entries)."""
 
     def fwd(carry, row):
-        c00, c01, c10, c11 = carry
         d, lo, up = row
-        s00 = d[0, 0] - lo[0] * c00
-        s01 = d[0, 1] - lo[0] * c01
-        s10 = d[1, 0] - lo[1] * c10
-        s11 = d[1, 1] - lo[1] * c11
-        det = s00 * s11 - s01 * s10
-        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-        c = (i00 * up[0], i01 * up[1], i10 * up[0], i11 * up[1])
-        return c, (jnp.stack([i00, i01, i10, i11]), jnp.stack(c))
+        sinv, c = _factor_row(carry, (d[0, 0], d[0, 1], d[1, 0], d[1, 1]), lo, up)
+        return c, (jnp.stack(sinv), jnp.stack(c))
 
     z = jnp.zeros((), diag.dtype)
     _, (sinv, cs) = jax.lax.scan(fwd, (z, z, z, z), (diag, lower, upper))
@@ -174,14 +180,11 @@ def _thomas(diag, lower, upper, rhs):
     (d00, d01), (d10, d11) = (diag[:, 0, 0], diag[:, 0, 1]), (diag[:, 1, 0], diag[:, 1, 1])
 
     def fwd(carry, row):
-        c00, c01, c10, c11, p0, p1 = carry  # C_{i-1} = S⁻¹ diag(up), y_{i-1}
+        c_prev, (p0, p1) = carry[:4], carry[4:]  # C_{i−1}, y_{i−1}
         a00, a01, a10, a11, l0, l1, u0, u1, b0, b1 = row
-        s00, s01 = a00 - l0 * c00, a01 - l0 * c01  # S_i = D_i − diag(lo_i) C_{i−1}
-        s10, s11 = a10 - l1 * c10, a11 - l1 * c11
-        det = s00 * s11 - s01 * s10
-        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-        r0, r1 = b0 - l0 * p0, b1 - l1 * p1
-        out = (i00 * u0, i01 * u1, i10 * u0, i11 * u1, i00 * r0 + i01 * r1, i10 * r0 + i11 * r1)
+        (i00, i01, i10, i11), c = _factor_row(c_prev, (a00, a01, a10, a11), (l0, l1), (u0, u1))
+        r0, r1 = b0 - l0 * p0, b1 - l1 * p1  # y_i = S_i⁻¹ (b_i − L_i y_{i−1})
+        out = c + (i00 * r0 + i01 * r1, i10 * r0 + i11 * r1)
         return out, out
 
     zb = jnp.zeros(rhs.shape[2:], rhs.dtype)
