@@ -177,20 +177,18 @@ def _thomas(diag, lower, upper, rhs):
     """The primal solve: factorisation and forward substitution in one sweep, then back
     substitution. Written on scalar rows (each 2x2 entry its own (N,) array and carry): the
     loop body is then a few scalar operations per row."""
-    (d00, d01), (d10, d11) = (diag[:, 0, 0], diag[:, 0, 1]), (diag[:, 1, 0], diag[:, 1, 1])
 
-    def fwd(carry, row):
-        c_prev, (p0, p1) = carry[:4], carry[4:]  # C_{i−1}, y_{i−1}
-        a00, a01, a10, a11, l0, l1, u0, u1, b0, b1 = row
-        (i00, i01, i10, i11), c = _factor_row(c_prev, (a00, a01, a10, a11), (l0, l1), (u0, u1))
+    def fwd(carry, row):  # carry: C_{i−1} (4 entries), y_{i−1} (2); row: D_i, L_i, U_i, b_i
+        (i00, i01, i10, i11), c = _factor_row(carry[:4], row[:4], row[4:6], row[6:8])
+        (l0, l1), (b0, b1), (p0, p1) = row[4:6], row[8:], carry[4:]
         r0, r1 = b0 - l0 * p0, b1 - l1 * p1  # y_i = S_i⁻¹ (b_i − L_i y_{i−1})
         out = c + (i00 * r0 + i01 * r1, i10 * r0 + i11 * r1)
         return out, out
 
     zb = jnp.zeros(rhs.shape[2:], rhs.dtype)
     z = jnp.zeros((), diag.dtype)
-    rows = (d00, d01, d10, d11, lower[:, 0], lower[:, 1], upper[:, 0], upper[:, 1],
-            rhs[:, 0], rhs[:, 1])
+    rows = (diag[:, 0, 0], diag[:, 0, 1], diag[:, 1, 0], diag[:, 1, 1], lower[:, 0],
+            lower[:, 1], upper[:, 0], upper[:, 1], rhs[:, 0], rhs[:, 1])
     _, (c00, c01, c10, c11, p0, p1) = jax.lax.scan(fwd, (z, z, z, z, zb, zb), rows,
                                                    unroll=THOMAS_UNROLL)
 
